@@ -81,6 +81,26 @@ def measurement_window(catenary: Catenary) -> tuple[float, float, np.ndarray]:
     return x_lo, x_hi, np.arange(first, first + n_measured + 1)
 
 
+#: Spans run past the end of the measurement window [-]. The outputs depend on the run
+#: after the window only through the zero-phase filter's look-ahead (the Butterworth
+#: response decays within a fraction of a second) and through a steady arm of the window
+#: peaking again after the pantograph has left it. With one span more, every output of the
+#: 20-span benchmark equals the full-length run's to 1e-13 (``docs/validation.md``).
+RUN_PAST_WINDOW_SPANS = 1.0
+
+
+def run_length(catenary: Catenary) -> float:
+    """Distance the pantograph travels from the start of the catenary [m].
+
+    The end of the measurement window plus :data:`RUN_PAST_WINDOW_SPANS` spans, or the whole
+    catenary if that is shorter. Nothing after it can reach the outputs, so it is not
+    computed (a quarter of the steps on the 20-span benchmark).
+    """
+    _, x_hi, _ = measurement_window(catenary)
+    lay = catenary.layout
+    return min(lay.length, x_hi + RUN_PAST_WINDOW_SPANS * lay.span_length)
+
+
 def nominal_state(catenary: Catenary) -> StaticState:
     """The form-finding solution of a catenary, computed once per process."""
     return worker_cache(("nominal_state", catenary), lambda: form_find(build_model(catenary)))
@@ -142,8 +162,12 @@ def run_dynamics(
     solver: str = "offline-online",
     dt: float = 1e-3,
     system: LinearSystem | None = None,
+    x_end: float | None = None,
 ) -> SimulationResult:
-    """Linearise about a static state, integrate, and compute the outputs."""
+    """Linearise about a static state, integrate, and compute the outputs.
+
+    ``x_end`` is where the pantograph stops [m], :func:`run_length` by default.
+    """
     if solver not in SOLVERS:
         raise ValueError(f"solver must be one of {', '.join(SOLVERS)}, got {solver!r}")
     cat = state.model.catenary
@@ -165,7 +189,7 @@ def run_dynamics(
         uplift=operation.uplift_n,
         dt=dt,
         x_start=0.0,
-        x_end=cat.layout.length,
+        x_end=run_length(cat) if x_end is None else x_end,
         method=solver,
         contact_stiffness=pantograph.contact_stiffness,
     )

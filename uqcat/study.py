@@ -86,10 +86,11 @@ DEFAULT_CATENARY_OUTPUTS = ("nu", "t_cl_percent", "dz_max_mm", "f_max_n", "ss_ma
 
 #: Wall time of one trial [s] on one core of the 20-span benchmark at 300 km/h, dt = 1 ms,
 #: 0.6 m elements, as ``benchmarks/simulate.py`` measured it on the project's 2-core machine
-#: with the other core busy: offline-online 15.1 s plus 1 s of statics, direct 113 s.
+#: on the idle machine: offline-online 12.9 s plus about 1 s of statics, direct 85 s (the
+#: run stops one span after the measurement window, 10,560 steps).
 #: ``fast`` is a provisional figure until its benchmark measures it.
 #: ``uqcat check --measure`` times one run instead.
-SOLVER_SECONDS = {"offline-online": 16.0, "direct": 114.0, "fast": 1.0}
+SOLVER_SECONDS = {"offline-online": 14.0, "direct": 86.0, "fast": 1.0}
 _REFERENCE = {"n_spans": 20, "speed_kmh": 300.0, "dt_s": 1e-3}
 
 

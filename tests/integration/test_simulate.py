@@ -9,6 +9,7 @@ import pytest
 from conftest import CATENARY_FILE, PANTOGRAPH_FILE
 
 from uqcat.catenary.installation import Deviations, apply_deviations
+from uqcat.catenary.spec import vary
 from uqcat.cli import main
 from uqcat.simulation import nominal_state, simulate
 
@@ -123,3 +124,20 @@ def test_dropper_slack_in_the_static_state(small_catenary, pantograph_model):
     fd = runs["direct"].trajectory.contact_force
     fo = runs["offline-online"].trajectory.contact_force
     assert np.max(np.abs(fd - fo)) < 1e-8 * np.max(np.abs(fd))
+
+
+def test_stopping_one_span_after_the_window_changes_no_output(benchmark_catenary,
+                                                              pantograph_model):
+    """The run ends one span after the measurement window, not at the end of the catenary:
+    every output equals the full-length run's (the filter's look-ahead has decayed)."""
+    from uqcat.simulation import Operation, run_dynamics, run_length
+
+    cat = vary(benchmark_catenary, n_spans=8, element_length=1.2)
+    assert run_length(cat) == pytest.approx(7 * 55.0)  # window: spans 2-6 of 8
+    state = nominal_state(cat)
+    op = Operation(speed_kmh=300, uplift_n=168.47)
+    short = run_dynamics(state, pantograph_model, op)
+    full = run_dynamics(state, pantograph_model, op, x_end=cat.layout.length)
+    assert short.trajectory.x[-1] < full.trajectory.x[-1] - 50.0
+    for key, value in full.metrics.items():
+        assert short.metrics[key] == pytest.approx(value, rel=1e-9, abs=1e-12), key

@@ -58,7 +58,7 @@ from uqcat.dynamics.modal import modal_basis
 
 STATICS = ("linear", "chord", "exact")
 CORRECTIONS = ("static", "moving", "convolution")
-FORMAT = 2  # bump when the cached arrays change meaning
+FORMAT = 3  # bump when the cached arrays change meaning
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -177,7 +177,7 @@ def offline_arrays(catenary, pantograph_model, *, speed_kmh: float, uplift_n: fl
 
     Returns a dict of arrays; :class:`FastEngine` documents their meaning.
     """
-    from uqcat.simulation import nominal_state
+    from uqcat.simulation import nominal_state, run_length
 
     pantograph = pantograph_model.pantograph
     nominal = nominal_state(catenary)
@@ -186,7 +186,7 @@ def offline_arrays(catenary, pantograph_model, *, speed_kmh: float, uplift_n: fl
     n = system.n_dofs
     # --- positions and contact schedule (as simulate_dynamics) ---------------------------
     speed = speed_kmh / 3.6
-    x_end = catenary.layout.length
+    x_end = run_length(catenary)
     n_steps = int(np.floor(x_end / speed / dt + 1e-9))
     x = speed * dt * np.arange(n_steps + 1)
     pts = locate_contact(system, x)
