@@ -24,7 +24,7 @@ from __future__ import annotations
 import os
 import time
 from collections import Counter
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -41,6 +41,7 @@ __all__ = [
     "TrialsInterrupted",
     "clear_worker_cache",
     "default_chunk_size",
+    "map_calls",
     "run_trials",
     "worker_cache",
 ]
@@ -189,15 +190,17 @@ def default_chunk_size(n_todo: int, workers: int) -> int:
     return int(max(1, min(1000, -(-n_todo // (8 * max(1, workers))))))
 
 
-def _joblib_iter(tasks: Sequence[Any], n_jobs: int, **config: Any) -> Iterator[Any]:
+def _joblib_iter(fn: Callable[..., Any], tasks: Sequence[Any], n_jobs: int,
+                 **config: Any) -> Iterator[Any]:
     import joblib
 
     with joblib.parallel_config(**config):
         par = joblib.Parallel(n_jobs=n_jobs, return_as="generator_unordered", batch_size=1)
-        yield from par(joblib.delayed(_evaluate_chunk)(*t) for t in tasks)
+        yield from par(joblib.delayed(fn)(*t) for t in tasks)
 
 
-def _dask_iter(tasks: Sequence[Any], workers: int, scheduler: Any) -> Iterator[Any]:
+def _dask_iter(fn: Callable[..., Any], tasks: Sequence[Any], workers: int,
+               scheduler: Any) -> Iterator[Any]:
     try:
         from distributed import Client, LocalCluster
     except ImportError as exc:  # pragma: no cover - depends on the installation
@@ -217,14 +220,14 @@ def _dask_iter(tasks: Sequence[Any], workers: int, scheduler: Any) -> Iterator[A
             client = Client(scheduler)
             owned.append(client)
         n_jobs = max(1, sum(client.nthreads().values())) if scheduler is not None else workers
-        yield from _joblib_iter(tasks, n_jobs, backend="dask", client=client,
+        yield from _joblib_iter(fn, tasks, n_jobs, backend="dask", client=client,
                                 wait_for_workers_timeout=120)
     finally:
         for obj in owned:
             obj.close()
 
 
-def _ray_iter(tasks: Sequence[Any], workers: int) -> Iterator[Any]:
+def _ray_iter(fn: Callable[..., Any], tasks: Sequence[Any], workers: int) -> Iterator[Any]:
     try:
         import joblib
         import ray
@@ -241,19 +244,51 @@ def _ray_iter(tasks: Sequence[Any], workers: int) -> Iterator[Any]:
     with joblib.parallel_config(backend="ray"):
         par = joblib.Parallel(n_jobs=workers, batch_size=1)
         for start in range(0, len(tasks), wave):
-            yield from par(joblib.delayed(_evaluate_chunk)(*t) for t in tasks[start:start + wave])
+            yield from par(joblib.delayed(fn)(*t) for t in tasks[start:start + wave])
 
 
-def _execute(tasks: Sequence[Any], workers: int, backend: str, scheduler: Any) -> Iterator[Any]:
+def _execute(fn: Callable[..., Any], tasks: Sequence[Any], workers: int, backend: str,
+             scheduler: Any) -> Iterator[Any]:
+    """``fn(*task)`` for every task on the backend, in the order they finish."""
     if backend == "sequential" or (backend == "loky" and workers == 1):
         for t in tasks:
-            yield _evaluate_chunk(*t)
+            yield fn(*t)
     elif backend == "loky":
-        yield from _joblib_iter(tasks, workers, backend="loky")
+        yield from _joblib_iter(fn, tasks, workers, backend="loky")
     elif backend == "dask":
-        yield from _dask_iter(tasks, workers, scheduler)
+        yield from _dask_iter(fn, tasks, workers, scheduler)
     else:
-        yield from _ray_iter(tasks, workers)
+        yield from _ray_iter(fn, tasks, workers)
+
+
+def _tagged(fn: Callable[..., Any], i: int, args: tuple[Any, ...]) -> tuple[int, Any]:
+    return i, fn(*args)
+
+
+def map_calls(
+    fn: Callable[..., Any],
+    calls: Sequence[tuple[Any, ...]],
+    *,
+    workers: int = 1,
+    backend: str = "loky",
+    scheduler: Any = None,
+) -> list[Any]:
+    """``[fn(*args) for args in calls]`` on the same backends as :func:`run_trials`.
+
+    For work that is not a design of a black-box model (a study's nominal runs, say): no
+    ledger, no chunks, and the first exception raised by a call is raised here. ``fn`` and
+    the arguments must be picklable for the parallel backends.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"unknown backend {backend!r}; choose one of {BACKENDS}")
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    out: list[Any] = [None] * len(calls)
+    tasks = [(fn, i, tuple(args)) for i, args in enumerate(calls)]
+    for i, value in _execute(_tagged, tasks, min(workers, max(1, len(tasks))), backend,
+                             scheduler):
+        out[i] = value
+    return out
 
 
 def run_trials(
@@ -374,8 +409,8 @@ def run_trials(
         bar = tqdm(total=n, initial=n_resumed, disable=not progress, unit="trial",
                    desc="trials", dynamic_ncols=True)
         try:
-            for idx, Yc, reasons, elapsed, retried, _pid in _execute(tasks, workers, backend,
-                                                                     scheduler):
+            for idx, Yc, reasons, elapsed, retried, _pid in _execute(
+                    _evaluate_chunk, tasks, workers, backend, scheduler):
                 Y[idx] = Yc
                 status[idx] = ["ok" if r is None else "failed" for r in reasons]
                 wall[idx] = elapsed / max(1, idx.size)

@@ -1075,41 +1075,55 @@ def _sequential_design(study: Study, model: Any, n: int) -> np.ndarray:
     return unit_to_distribution(model.distribution, U)
 
 
-def _spectra(study: Study, point: Point, model: Any, X: np.ndarray,
-             n_trials: int) -> dict[str, Any]:
-    """Amplitude spectra of the 20 Hz filtered contact force in the measurement window, for
-    the nominal catenary and the first ``n_trials`` trials, and the nominal outputs."""
+def _spectrum_run(catenary: Any, pantograph: Any, kw: dict[str, Any], deviations: Any,
+                  max_hz: float = 30.0) -> dict[str, Any]:
+    """One run for the report's spectra: outputs, and the amplitude spectrum of the 20 Hz
+    filtered contact force in the measurement window up to ``max_hz``. A failed installed
+    trial is returned as its reason (the runner records it too); a failed nominal run
+    raises."""
     from .metrics import force_spectrum, lowpass, window_mask
     from .simulation import measurement_window, simulate, static_geometry
+
+    try:
+        res = simulate(catenary, pantograph, deviations=deviations, **kw)
+    except Exception as exc:
+        if deviations is None:
+            raise
+        return {"error": f"{type(exc).__name__}: {exc}"}
+    traj = res.trajectory
+    x_lo, x_hi, _ = measurement_window(catenary)
+    f = lowpass(traj.contact_force, kw["dt"])
+    freq, amp = force_spectrum(f[window_mask(traj.x, (x_lo, x_hi))], kw["dt"])
+    keep = freq <= max_hz
+    out: dict[str, Any] = {"frequency_hz": freq[keep], "amplitude": amp[keep]}
+    if deviations is None:
+        out["outputs"] = {**res.metrics, **static_geometry(res.static, res.static)}
+    return out
+
+
+def _spectra(study: Study, point: Point, model: Any, X: np.ndarray, n_trials: int,
+             **execution: Any) -> dict[str, Any]:
+    """Amplitude spectra of the 20 Hz filtered contact force in the measurement window, for
+    the nominal catenary and the first ``n_trials`` trials, and the nominal outputs; the runs
+    go to the study's backend (``execution``: workers, backend, scheduler)."""
+    from .runner import map_calls
 
     cat = study.catenary_at(point)
     kw = {"speed_kmh": point.speed_kmh, "uplift_n": point.uplift_n,
           "solver": study.model.solver, "dt": study.model.dt_s}
-    x_lo, x_hi, _ = measurement_window(cat)
-
-    def spectrum(result: Any) -> tuple[np.ndarray, np.ndarray]:
-        traj = result.trajectory
-        f = lowpass(traj.contact_force, study.model.dt_s)
-        mask = window_mask(traj.x, (x_lo, x_hi))
-        freq, amp = force_spectrum(f[mask], study.model.dt_s)
-        keep = freq <= 30.0
-        return freq[keep], amp[keep]
-
-    nominal = simulate(cat, study._pantograph, **kw)
-    outputs = {**nominal.metrics, **static_geometry(nominal.static, nominal.static)}
-    freq, amp = spectrum(nominal)
+    calls = [(cat, study._pantograph, kw, None)]
+    calls += [(cat, study._pantograph, kw, model.space.deviations(x)) for x in X[:n_trials]]
+    nominal, *runs = map_calls(_spectrum_run, calls, **execution)
+    freq = nominal["frequency_hz"]
     trials = []
-    for x in X[:n_trials]:
-        try:
-            res = simulate(cat, study._pantograph, deviations=model.space.deviations(x), **kw)
-        except Exception as exc:  # a failed trial is recorded by the runner too
-            trials.append({"error": f"{type(exc).__name__}: {exc}"})
-            continue
-        fr, am = spectrum(res)
-        n = min(fr.size, freq.size)
-        trials.append({"amplitude": am[:n].tolist()})
-    return {"nominal": outputs, "spectra": {
-        "frequency_hz": freq.tolist(), "nominal": amp.tolist(), "trials": trials,
+    for run in runs:
+        if "error" in run:
+            trials.append({"error": run["error"]})
+        else:
+            trials.append({"amplitude": run["amplitude"][:freq.size].tolist()})
+    return {"nominal": nominal["outputs"], "spectra": {
+        "frequency_hz": freq.tolist(), "nominal": nominal["amplitude"].tolist(),
+        "trials": trials,
         "span_pass_hz": point.speed_kmh / 3.6 / cat.layout.span_length,  # type: ignore[operator]
         "filter_hz": 20.0}}
 
@@ -1214,7 +1228,8 @@ def run_study(
                     X = data.X[data.status == "ok"]
                     try:
                         extra = _spectra(study, point, model, X,
-                                         study.report["spectra_trials"])
+                                         study.report["spectra_trials"], workers=workers,
+                                         backend=backend, scheduler=scheduler)
                     except ValueError:
                         raise
                     except Exception as exc:

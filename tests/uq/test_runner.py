@@ -158,3 +158,24 @@ def test_ray_backend_is_optional():
     else:  # pragma: no cover - ray not installed here
         res = run_trials(Ishigami(), _design(8), backend="ray", workers=2)
         assert np.array_equal(res.Y, Ishigami()(_design(8)))
+
+
+def _square_or_raise(x):
+    if x < 0:
+        raise ValueError(f"negative input {x}")
+    return {"x": x, "y": np.full(3, x * x)}
+
+
+def test_map_calls_keeps_the_order_of_the_calls_on_every_backend():
+    from uqcat.runner import map_calls
+
+    calls = [(x,) for x in (5.0, 1.0, 4.0, 2.0, 3.0)]
+    serial = map_calls(_square_or_raise, calls)
+    loky = map_calls(_square_or_raise, calls, workers=2)
+    assert [r["x"] for r in serial] == [5.0, 1.0, 4.0, 2.0, 3.0]
+    for a, b in zip(serial, loky, strict=True):
+        assert a["x"] == b["x"] and np.array_equal(a["y"], b["y"])
+    with pytest.raises(ValueError, match="negative input -1"):
+        map_calls(_square_or_raise, [(1.0,), (-1.0,)], workers=2)
+    with pytest.raises(ValueError, match="unknown backend"):
+        map_calls(_square_or_raise, calls, backend="mpi")
