@@ -15,6 +15,9 @@ Schema (``schema_version`` 1)
 ``created_utc``        ISO 8601 time the ledger was created
 =====================  ==================================================================
 
+and whatever a caller adds with :func:`annotate_ledger` (a study stores its nominal outputs
+and its wall time there), as text.
+
 ``trials(idx INTEGER PRIMARY KEY, inputs TEXT NOT NULL, outputs TEXT, status TEXT NOT NULL,
 error TEXT, wall_s REAL)``: ``inputs`` and ``outputs`` are JSON lists of floats (written with
 Python's shortest round-trip repr, so values read back are bit-identical); ``outputs`` is NULL
@@ -336,6 +339,37 @@ def _load(con: sqlite3.Connection, input_names: tuple[str, ...], output_names: t
             errors[int(i)] = err
     return LedgerData(indices=indices, X=X, Y=Y, status=status, errors=errors, wall_s=wall,
                       input_names=input_names, output_names=output_names, metadata=dict(meta))
+
+
+#: The ``meta`` keys a ledger writes itself; :func:`annotate_ledger` refuses them.
+RESERVED_KEYS = frozenset({"schema_version", "definition", "definition_sha256", "seed",
+                           "input_names", "output_names", "versions", "created_utc"})
+
+
+def annotate_ledger(path: str | os.PathLike[str], key: str, value: str) -> None:
+    """Store (or replace) an extra ``meta`` entry of an existing ledger.
+
+    ``value`` is text (JSON, say); :func:`read_ledger` returns it unchanged in
+    ``metadata[key]``. The keys of :data:`RESERVED_KEYS` describe the run and cannot be
+    changed this way.
+    """
+    path = os.fspath(path)
+    if key in RESERVED_KEYS:
+        raise ValueError(f"{key!r} is written by the ledger itself and cannot be annotated")
+    if not isinstance(value, str):
+        raise TypeError(f"value must be text, got {type(value).__name__}")
+    if not os.path.exists(path):
+        raise FileNotFoundError(path)
+    con = sqlite3.connect(path, timeout=60.0)
+    try:
+        has_meta = con.execute(
+            "SELECT 1 FROM sqlite_master WHERE type = 'table' AND name = 'meta'").fetchone()
+        if not has_meta or not _read_meta(con):
+            raise ValueError(f"{path} is not a uqcat ledger (no metadata)")
+        with con:
+            con.execute("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)", (key, value))
+    finally:
+        con.close()
 
 
 def read_ledger(path: str | os.PathLike[str]) -> LedgerData:

@@ -30,7 +30,6 @@ import math
 import os
 import re
 import signal
-import sqlite3
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -999,14 +998,10 @@ def ledger_path(out: Path, point: int, part: str) -> Path:
 
 
 def _set_meta(path: Path, key: str, value: Any) -> None:
-    """Store an extra JSON value in a ledger's ``meta`` table (e.g. the nominal outputs)."""
-    con = sqlite3.connect(os.fspath(path), timeout=60.0)
-    try:
-        with con:
-            con.execute("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)",
-                        (key, json.dumps(_jsonable(value), allow_nan=False)))
-    finally:
-        con.close()
+    """Store an extra JSON value in a ledger (e.g. the nominal outputs)."""
+    from .store import annotate_ledger
+
+    annotate_ledger(path, key, json.dumps(_jsonable(value), allow_nan=False))
 
 
 def _jsonable(value: Any) -> Any:

@@ -145,3 +145,25 @@ def test_failed_trials_can_be_forgotten_and_retried(tmp_path):
     assert again.n_failed == 0
     assert again.n_evaluated == first.n_failed
     np.testing.assert_array_equal(again.Y[first.ok], first.Y[first.ok])
+
+
+def test_annotations_are_kept_and_the_run_keys_protected(tmp_path):
+    from uqcat.store import annotate_ledger
+
+    path = tmp_path / "run.sqlite"
+    with Ledger(path, definition="d", seed=1, input_names=["x"], output_names=["y"]):
+        pass
+    annotate_ledger(path, "nominal_outputs", json.dumps({"nu": 0.2}))
+    annotate_ledger(path, "nominal_outputs", json.dumps({"nu": 0.3}))  # replaced
+    assert json.loads(read_ledger(path).metadata["nominal_outputs"]) == {"nu": 0.3}
+    with pytest.raises(ValueError, match="'seed' is written by the ledger"):
+        annotate_ledger(path, "seed", "2")
+    assert read_ledger(path).metadata["seed"] == 1
+    # the annotation does not make the ledger belong to another run
+    Ledger(path, definition="d", seed=1, input_names=["x"], output_names=["y"]).close()
+    other = tmp_path / "other.sqlite"
+    sqlite3.connect(other).close()
+    with pytest.raises(ValueError, match="not a uqcat ledger"):
+        annotate_ledger(other, "k", "v")
+    with pytest.raises(FileNotFoundError):
+        annotate_ledger(tmp_path / "missing.sqlite", "k", "v")
