@@ -85,7 +85,7 @@ DEFAULT_CATENARY_OUTPUTS = ("nu", "t_cl_percent", "dz_max_mm", "f_max_n", "ss_ma
 
 #: Wall time of one trial [s] on one core of the 20-span benchmark at 300 km/h, dt = 1 ms,
 #: 0.6 m elements, as ``benchmarks/simulate.py`` measured it on the project's 2-core machine
-#: on the idle machine: offline-online 12.9 s plus about 1 s of statics, direct 85 s (the
+#: when idle: offline-online 12.9 s plus about 1 s of statics, direct 85 s (the
 #: run stops one span after the measurement window, 10,560 steps).
 #: ``fast`` is a provisional figure until its benchmark measures it.
 #: ``uqcat check --measure`` times one run instead.
