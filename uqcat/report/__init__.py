@@ -292,15 +292,13 @@ def build_report(out: str | Path, summary: Mapping[str, Any] | None = None, *,
 
 
 def _sobol_step(p: Mapping[str, Any], data: Any, st: Mapping[str, Any], part: str) -> int:
-    from uqcat.study import _n_factors_from, read_run  # noqa: F401
-
     grouping = part[len("sobol-"):]
     if grouping == "inputs":
         k = len(data.input_names)
     elif grouping == "table":
         k = len(st["analysis"]["group_table"])
     else:
-        from uqcat.study import _groups_of
+        from uqcat.study.summary import _groups_of
 
         k = len(dict.fromkeys(_groups_of(data.input_names, grouping)))
     return 2 * k + 2 if st["analysis"]["second_order"] else k + 2

@@ -1,0 +1,93 @@
+"""What a study will cost: model runs per sweep point and part, and the time they take."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .definition import _REFERENCE, SOLVER_SECONDS, Study
+
+
+@dataclass
+class CostEstimate:
+    """Model runs a study implies and the time they take."""
+
+    runs: int
+    runs_by_part: dict[str, int]
+    seconds_per_run: float
+    per_run_source: str
+    workers: int
+    upper_bound: bool = False
+
+    @property
+    def seconds(self) -> float:
+        return self.runs * self.seconds_per_run / max(1, self.workers)
+
+
+def runs_per_point(study: Study) -> dict[str, int]:
+    """Model runs of one sweep point, by part of the analysis (``sequential``: at most)."""
+    a = study.analysis
+    out: dict[str, int] = {}
+    if a.method in ("monte_carlo", "pce"):
+        out["mc" if a.method == "monte_carlo" else "pce"] = int(a.trials)  # type: ignore[arg-type]
+    elif a.method == "sequential":
+        out["sequential"] = a.max_trials
+    else:
+        for grouping in a.groups:
+            k = study.n_factors(None if grouping == "inputs" else grouping)
+            step = 2 * k + 2 if a.second_order else k + 2
+            out[f"sobol-{grouping}"] = int(a.samples) * step  # type: ignore[operator]
+    if a.msets is not None and a.msets["source"] == "fresh":
+        out["msets"] = a.msets["sets"] * sum(a.msets["trials"])
+    if study.is_catenary:
+        out["nominal"] = 1
+        out["spectra"] = min(study.report["spectra_trials"], _main_trials(study))
+    return out
+
+
+def _main_trials(study: Study) -> int:
+    a = study.analysis
+    return int(a.trials if a.trials is not None else a.pilot if a.method == "sequential"
+               else a.samples or 0)
+
+
+def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = None
+                  ) -> CostEstimate:
+    """Number of model runs and an estimate of the wall time.
+
+    The per-run cost is :data:`SOLVER_SECONDS` scaled by the model size
+    (``(n_spans / 20)^1.5 * (300 km/h / speed) * (1 ms / dt)``, the measured growth with the
+    model length) for
+    catenary studies, or measured with one run (``measure=True``; always for analytic models,
+    which cost microseconds).
+    """
+    per_point = runs_per_point(study)
+    points = study.points
+    runs_by_part = {k: v * len(points) for k, v in per_point.items()}
+    runs = sum(runs_by_part.values())
+    workers = workers or study.execution["workers"]
+    if study.is_catenary and not measure:
+        n_spans = study.catenary_at(points[0]).layout.n_spans
+        speed = float(np.mean(study.speeds))
+        scale = ((n_spans / _REFERENCE["n_spans"]) ** 1.5 * (_REFERENCE["speed_kmh"] / speed)
+                 * (_REFERENCE["dt_s"] / study.model.dt_s))
+        per = SOLVER_SECONDS[study.model.solver] * scale
+        source = (f"{SOLVER_SECONDS[study.model.solver]:g} s per run of the 20-span benchmark "
+                  f"with the {study.model.solver} solver, scaled to {n_spans} spans and "
+                  f"{speed:g} km/h")
+    else:
+        model = study.build_model(points[0])
+        from ..uq.sampling import design
+
+        x = design(model.distribution, 1, rng=0)
+        reps = 1 if study.is_catenary else 200
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            model(x)
+        per = (time.perf_counter() - t0) / reps
+        source = "measured with one run" if study.is_catenary else f"measured ({reps} runs)"
+    return CostEstimate(runs=runs, runs_by_part=runs_by_part, seconds_per_run=per,
+                        per_run_source=source, workers=workers,
+                        upper_bound=study.analysis.method == "sequential")

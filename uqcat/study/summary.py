@@ -1,0 +1,457 @@
+"""Reading a results folder back: the statistics of every ledger, ``summary.json`` and
+``trials.csv``."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .definition import (
+    ANALYTIC_KINDS,
+    AnalysisConfig,
+    ErrorsConfig,
+    ModelConfig,
+    Point,
+    Study,
+    StudyError,
+)
+
+
+@dataclass
+class RunData:
+    """The ledgers of a results folder, by point and part, with the resolved study."""
+
+    out: Path
+    study: dict[str, Any]
+    points: list[dict[str, Any]]
+    ledgers: dict[tuple[int, str], Any]
+    metadata: dict[str, Any]
+    spectra: dict[int, dict[str, Any]]
+
+
+def read_run(out: str | os.PathLike[str]) -> RunData:
+    """Read every ledger of a results folder (no study file needed)."""
+    from ..store import read_ledger
+
+    out_dir = Path(out)
+    paths = sorted(out_dir.glob("ledger-p*.sqlite"))
+    if not paths:
+        raise StudyError(f"{out_dir}: no ledger (ledger-p*.sqlite) in this folder")
+    ledgers: dict[tuple[int, str], Any] = {}
+    study: dict[str, Any] | None = None
+    points: dict[int, dict[str, Any]] = {}
+    first_meta: dict[str, Any] = {}
+    for p in paths:
+        m = re.fullmatch(r"ledger-p(\d{3})-(.+)\.sqlite", p.name)
+        if not m:
+            continue
+        data = read_ledger(p)
+        definition = json.loads(data.metadata["definition"])
+        study = study or definition["study"]
+        if not first_meta:
+            first_meta = data.metadata
+        idx, part = int(m.group(1)), m.group(2)
+        ledgers[(idx, part)] = data
+        entry = points.setdefault(idx, {"index": idx, "values": definition["values"]})
+        if "nominal_outputs" in data.metadata:
+            entry["nominal"] = json.loads(data.metadata["nominal_outputs"])
+    spectra = {}
+    for idx in points:
+        side = out_dir / f"spectra-p{idx:03d}.json"
+        if side.exists():
+            spectra[idx] = json.loads(side.read_text())
+    assert study is not None
+    return RunData(out=out_dir, study=study, points=[points[i] for i in sorted(points)],
+                   ledgers=ledgers, metadata=first_meta, spectra=spectra)
+
+
+def _output_stats(y: np.ndarray, coverage: Sequence[float], kind: str) -> dict[str, Any]:
+    from ..uq.coverage import coverage_interval
+    from ..uq.montecarlo import describe
+
+    s = describe(y)
+    out: dict[str, Any] = {"mean": s.mean, "std": s.std, "skewness": s.skewness,
+                           "kurtosis": s.kurtosis, "min": s.minimum, "max": s.maximum,
+                           "n": s.n, "coverage": {}, "lambda_percent": {}}
+    for level in coverage:
+        key = f"{level:g}"
+        if s.n:
+            ci = coverage_interval(y, level, kind=kind)
+            out["coverage"][key] = [ci.low, ci.high]
+            out["lambda_percent"][key] = ci.lambda_pct
+        else:
+            out["coverage"][key] = [math.nan, math.nan]
+            out["lambda_percent"][key] = math.nan
+    return out
+
+
+def summarize(out: str | os.PathLike[str]) -> dict[str, Any]:
+    """The summary of a results folder, from its ledgers (and spectra files) alone.
+
+    The shape is documented in ``docs/studies.md``; NaN values become ``None`` so the result
+    dumps to strict JSON.
+    """
+    from ..uq.bootstrap import bootstrap
+    from ..uq.montecarlo import _msets_from_sets, m_sets, running_statistics
+    from ..uq.sampling import spawn
+    from ..uq.sizing import trials_for_mean, variance_error_for_trials, variance_trials_table
+
+    run = read_run(out)
+    st = run.study
+    seed = st["study"]["seed"]
+    a = st["analysis"]
+    names = st["outputs"]["names"]
+    coverage = st["outputs"]["coverage"]
+    kind = st["outputs"]["kind"]
+    points = []
+    n_trials = n_failed = 0
+    reasons: dict[str, int] = {}
+    wall_trials = 0.0
+    for entry in run.points:
+        idx = entry["index"]
+        parts = {part: data for (i, part), data in run.ledgers.items() if i == idx}
+        point: dict[str, Any] = {"index": idx, **entry["values"]}
+        point["label"] = _label(entry["values"])
+        if "nominal" in entry:
+            point["nominal"] = {k: entry["nominal"].get(k) for k in names}
+            point["nominal_all"] = entry["nominal"]
+        main_part = next(p for p in parts if p != "msets")
+        data = parts[main_part]
+        onames = list(data.output_names)
+        for d in parts.values():
+            n_trials += d.n_trials
+            bad = d.status != "ok"
+            n_failed += int(bad.sum())
+            wall_trials += float(np.nansum(d.wall_s))
+            for i in d.indices[bad]:
+                reason = d.errors.get(int(i), "failed").split(":", 1)[0]
+                reasons[reason] = reasons.get(reason, 0) + 1
+        ok = data.status == "ok"
+        point["n_trials"] = data.n_trials
+        point["n_ok"] = int(ok.sum())
+        Y = data.Y
+        if main_part.startswith("sobol-"):
+
+            # moments from the A and B rows of every base sample (distributed as the inputs)
+            k_factors = _n_factors_from(run, data, main_part)
+            step = 2 * k_factors + 2 if a["second_order"] else k_factors + 2
+            rows = np.zeros(data.n_trials, bool)
+            rows[0::step] = True
+            rows[step - 1::step] = True
+            sample = Y[rows]
+        else:
+            sample = Y
+        point["outputs"] = {}
+        for name in names:
+            y = sample[:, onames.index(name)]
+            point["outputs"][name] = _output_stats(y, coverage, kind)
+        # first trials against all (Table 5)
+        first = int(st["report"]["first_trials"])
+        if not main_part.startswith("sobol-") and data.n_trials >= first:
+            for name in names:
+                y = Y[:, onames.index(name)]
+                yf = y[:first]
+                o = point["outputs"][name]
+                mf = float(np.nanmean(yf)) if np.isfinite(yf).any() else math.nan
+                o["first"] = {"n": first, "mean": mf,
+                              "rel_error_percent": (abs(mf - o["mean"]) / abs(o["mean"]) * 100
+                                                    if o["mean"] else math.nan),
+                              "mu_over_sigma": o["mean"] / o["std"] if o["std"] else math.nan}
+        # convergence (Figs. 9-10 style)
+        if not main_part.startswith("sobol-"):
+            conv = {}
+            for name in names:
+                y = Y[:, onames.index(name)]
+                if np.isfinite(y).sum() >= 3:
+                    r = running_statistics(y)
+                    conv[name] = {"n": r.n, "mean": r.mean, "mean_low": r.mean_low,
+                                  "mean_high": r.mean_high, "std": r.std, "std_low": r.std_low,
+                                  "std_high": r.std_high}
+            point["convergence"] = conv
+        # Sobol'
+        for part, d in parts.items():
+            if not part.startswith("sobol-"):
+                continue
+            res = _sobol_from_ledger(run, d, part, seed)
+            if res is None:
+                point.setdefault("sobol_failed", []).append(part)
+                continue
+            for name in names:
+                j = res.output_names.index(name)
+                block = {
+                    "first": dict(zip(res.factors, res.S1[j].tolist(), strict=True)),
+                    "first_conf": dict(zip(res.factors, res.S1_conf[j].tolist(), strict=True)),
+                    "total": dict(zip(res.factors, res.ST[j].tolist(), strict=True)),
+                    "total_conf": dict(zip(res.factors, res.ST_conf[j].tolist(), strict=True)),
+                }
+                o = point["outputs"][name]
+                grouping = part[len("sobol-"):]
+                o.setdefault("sobol_by", {})[grouping] = block
+                merged = o.setdefault("sobol", {"first": {}, "first_conf": {}, "total": {},
+                                                "total_conf": {}})
+                for key in merged:
+                    merged[key].update(block[key])
+                o["sobol"]["n_base"] = res.n_base
+                o["sobol"]["n_evaluations"] = res.n_evaluations
+        # PCE
+        if "pce" in parts:
+            point["pce"] = _pce_summary(run, parts["pce"], names)
+        # sequential
+        if "sequential" in parts:
+            t = a["target"]
+            y = Y[:, onames.index(t)]
+            point["sequential"] = _sequential_summary(a, y)
+        # sizing
+        sizing: dict[str, Any] = {}
+        if a.get("sizing"):
+            s = a["sizing"]
+            y = Y[:, onames.index(s["output"])]
+            o = _output_stats(y, [0.95], kind)
+            table = {"output": s["output"], "kurtosis": o["kurtosis"], "std": o["std"],
+                     "alphas": s["alphas"], "rel_errors": s["rel_errors"], "sided": s["sided"]}
+            if o["kurtosis"] is not None and np.isfinite(o["kurtosis"]):
+                t = variance_trials_table(o["kurtosis"], alphas=s["alphas"],
+                                          rel_errors=s["rel_errors"], sided=s["sided"])
+                table["n_trials"] = t.n_trials.tolist()
+                table["rel_error_at_n"] = {
+                    f"{al:g}": variance_error_for_trials(o["kurtosis"], int(np.isfinite(y).sum()),
+                                                         al, sided=s["sided"])
+                    for al in s["alphas"]}
+            if s["d"] and o["std"] is not None and np.isfinite(o["std"]):
+                table["mean_trials"] = [
+                    {"d": dd, "alpha": al, "n_trials": trials_for_mean(o["std"], dd, al,
+                                                                       sided=s["sided"])}
+                    for dd in s["d"] for al in s["alphas"]]
+            sizing["variance"] = table
+        if a.get("bootstrap"):
+            b = a["bootstrap"]
+            y = Y[:, onames.index(b["output"])]
+            sizes = b["sizes"] or sorted({max(2, data.n_trials // 4), max(2, data.n_trials // 2),
+                                          data.n_trials})
+            rows = []
+            for n in sizes:
+                if n > data.n_trials:
+                    continue
+                r = bootstrap(y[:n], n_resamples=b["resamples"], confidence=b["level"],
+                              method=b["method"], rng=spawn(seed, f"bootstrap/{n}"),
+                              keep_distribution=True)
+                rows.append({"n": n, "variance": r.estimate, "low": r.low, "high": r.high,
+                             "e_max": r.e_max, "confidence": r.confidence,
+                             "distribution": np.quantile(r.distribution,
+                                                         np.linspace(0, 1, 201)).tolist()})
+            sizing["bootstrap"] = {"output": b["output"], "method": b["method"],
+                                   "resamples": b["resamples"], "rows": rows}
+        if a.get("msets"):
+            ms = a["msets"]
+            if ms["source"] == "fresh" and "msets" in parts:
+                d = parts["msets"]
+                y = d.Y[:, list(d.output_names).index(ms["output"])]
+                sets, start = [], 0
+                for s_ in ms["trials"]:
+                    row = []
+                    for _ in range(ms["sets"]):
+                        row.append(y[start:start + s_])
+                        start += s_
+                    sets.append(row)
+                res = _msets_from_sets(np.asarray(ms["trials"]), sets)
+            else:
+                y = Y[:, onames.index(ms["output"])]
+                res = m_sets(y, n_sets=ms["sets"], n_per_set=ms["trials"],
+                             rng=spawn(seed, "msets"))
+            sizing["msets"] = {"output": ms["output"], "sets": ms["sets"],
+                               "trials": ms["trials"], "source": ms["source"],
+                               "means": res.means.tolist(), "stds": res.stds.tolist(),
+                               "spread_mean": res.spread_mean.tolist(),
+                               "spread_std": res.spread_std.tolist()}
+        if sizing:
+            point["sizing"] = sizing
+        if idx in run.spectra:
+            point["spectra_file"] = f"spectra-p{idx:03d}.json"
+        points.append(point)
+    run_meta = json.loads(run.metadata.get("run", "null") or "null") or {}
+    summary = {
+        "study": st["study"]["name"],
+        "seed": seed,
+        "n_trials": n_trials,
+        "n_failed": n_failed,
+        "wall_s": run_meta.get("wall_s", wall_trials),
+        "points": points,
+        "failures": reasons,
+        "model": st["model"].get("kind", "catenary"),
+        "analysis": a["method"],
+        "definition": st,
+        "versions": run.metadata.get("versions", {}),
+        "created_utc": run.metadata.get("created_utc"),
+        "execution": run_meta,
+    }
+    return _jsonable(summary)
+
+
+def _label(values: Mapping[str, Any]) -> str:
+    return Point(index=0, speed_kmh=values.get("speed_kmh"), uplift_n=values.get("uplift_n"),
+                 changes={k: v for k, v in values.items()
+                          if k not in ("speed_kmh", "uplift_n")}).label()
+
+
+def _n_factors_from(run: RunData, data: Any, part: str) -> int:
+    grouping = part[len("sobol-"):]
+    st = run.study
+    if grouping == "inputs":
+        return len(data.input_names)
+    if grouping == "table":
+        return len(st["analysis"]["group_table"])
+    return len(dict.fromkeys(_groups_of(data.input_names, grouping)))
+
+
+def _groups_of(names: Sequence[str], by: str) -> list[str]:
+    """The group of each catenary input name (as ``ErrorSpace.group_names``)."""
+    out = []
+    for name in names:
+        kind = name.split("[", 1)[0]
+        span = re.search(r"\[span=(\d+)\]", name)
+        support = re.search(r"\[support=(\d+)\]", name)
+        dropper = re.search(r"\[dropper=(\d+)\]", name)
+        if by == "type":
+            out.append(kind)
+        elif by == "dropper":
+            out.append(f"dropper={dropper.group(1)}" if dropper else "support")
+        else:
+            out.append(f"span={span.group(1) if span else support.group(1)}")  # type: ignore[union-attr]
+    return out
+
+
+def _sobol_from_ledger(run: RunData, data: Any, part: str, seed: int) -> Any:
+    from ..uq.sampling import spawn
+    from ..uq.sobol import SobolPlan, sobol_analyze
+
+    a = run.study["analysis"]
+    grouping = part[len("sobol-"):]
+    names = tuple(data.input_names)
+    if grouping == "inputs":
+        groups = None
+    elif grouping == "table":
+        owner = {m: g for g, ms in a["group_table"].items() for m in ms}
+        groups = tuple(owner[n] for n in names)
+    else:
+        groups = tuple(_groups_of(names, grouping))
+    factors = tuple(dict.fromkeys(groups)) if groups is not None else names
+    plan = SobolPlan(input_names=names, n_base=int(a["samples"]),
+                     calc_second_order=bool(a["second_order"]), groups=groups, factors=factors)
+    n_rows = plan.n_base * plan.step
+    if data.n_trials != n_rows or not (data.status == "ok").all():
+        return None
+    return sobol_analyze(plan, data.Y, conf_level=a["conf_level"], n_resamples=a["resamples"],
+                         rng=spawn(seed, f"sobol/analyze/{grouping}"),
+                         output_names=data.output_names)
+
+
+def _pce_summary(run: RunData, data: Any, names: Sequence[str]) -> dict[str, Any]:
+    from ..uq.pce import fit_pce
+
+    st = run.study
+    study = _study_from_definition(st)
+    dist = study.build_model(study.points[0]).distribution if study is not None else None
+    if dist is None:
+        return {"error": "the model could not be rebuilt"}
+    cols = [list(data.output_names).index(n) for n in names]
+    try:
+        res = fit_pce(dist, data.X, data.Y[:, cols], order=int(st["analysis"]["order"]),
+                      cross_truncation=float(st["analysis"]["cross_truncation"]),
+                      input_names=data.input_names, output_names=names)
+    except ValueError as exc:
+        return {"error": str(exc)}
+    out = {}
+    for j, n in enumerate(names):
+        out[n] = {"loo_error": float(res.error[j]), "mean": float(res.mean[j]),
+                  "std": float(math.sqrt(max(res.variance[j], 0.0))),
+                  "first": dict(zip(res.input_names, res.S1[j].tolist(), strict=True)),
+                  "total": dict(zip(res.input_names, res.ST[j].tolist(), strict=True))}
+    return {"order": res.order, "n_terms": res.n_terms, "n_train": res.n_train,
+            "outputs": out}
+
+
+def _study_from_definition(definition: Mapping[str, Any]) -> Study | None:
+    """An analytic study rebuilt from its resolved definition (for PCE distributions)."""
+    kind = definition["model"].get("kind")
+    if kind not in ANALYTIC_KINDS:
+        return None
+    params = {k: v for k, v in definition["model"].items() if k not in ("kind", "sleep_s")}
+    model = ModelConfig(kind=kind, params=params)
+    return Study(path="", name=definition["study"]["name"], seed=definition["study"]["seed"],
+                 description="", model=model, uplift_rule="none", speeds=(), uplifts=(),
+                 sweep={}, errors=ErrorsConfig(),
+                 analysis=AnalysisConfig(method="pce"), outputs=("y",), coverage=(0.95,),
+                 coverage_kind="symmetric", report={}, execution={})
+
+
+def _sequential_summary(a: Mapping[str, Any], y: np.ndarray) -> dict[str, Any]:
+    from ..uq.montecarlo import _moments, finite
+    from ..uq.sizing import trials_for_mean, trials_for_variance
+
+    f, _ = finite(y)
+    _mean, s, _, kurt = _moments(f)
+    required = 2
+    if a["d"] is not None and np.isfinite(s):
+        required = max(required, trials_for_mean(s, a["d"], a["alpha"], sided=a["sided"]))
+    if a["rel_error"] is not None and np.isfinite(kurt):
+        required = max(required, trials_for_variance(kurt, a["rel_error"], a["alpha"],
+                                                     sided=a["sided"]))
+    return {"target": a["target"], "n_trials": int(y.size), "n_finite": int(f.size),
+            "n_required": int(required), "converged": bool(f.size >= required),
+            "d": a["d"], "rel_error": a["rel_error"], "alpha": a["alpha"]}
+
+
+def write_outputs(out: str | os.PathLike[str], summary: Mapping[str, Any] | None = None,
+                  *, figures: bool = True) -> dict[str, Path]:
+    """Write ``summary.json``, ``trials.csv``, the figures and ``report.html`` into ``out``."""
+    out_dir = Path(out)
+    summary = summary if summary is not None else summarize(out_dir)
+    paths = {"summary": out_dir / "summary.json", "trials": out_dir / "trials.csv"}
+    paths["summary"].write_text(json.dumps(summary, indent=1, allow_nan=False))
+    _write_csv(out_dir, paths["trials"])
+    from ..report import build_report
+
+    paths["report"] = build_report(out_dir, summary, figures=figures)
+    return paths
+
+
+def _write_csv(out_dir: Path, path: Path) -> None:
+    import csv
+
+    run = read_run(out_dir)
+    with path.open("w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        header_done = False
+        for (idx, part), d in sorted(run.ledgers.items()):
+            if not header_done:
+                w.writerow(["point", "part", "trial", "status", *d.output_names, "wall_s",
+                            *d.input_names, "error"])
+                header_done = True
+            for j, i in enumerate(d.indices):
+                w.writerow([idx, part, int(i), d.status[j],
+                            *("" if not np.isfinite(v) else repr(float(v)) for v in d.Y[j]),
+                            repr(float(d.wall_s[j])),
+                            *(repr(float(v)) for v in d.X[j]), d.errors.get(int(i), "")])
+
+
+def _jsonable(value: Any) -> Any:
+    """Plain JSON types, NaN and infinities as null."""
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return _jsonable(value.item())
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    return value
