@@ -253,11 +253,19 @@ class Ledger:
         self.close()
 
     def close(self) -> None:
-        """Close the connection (idempotent)."""
+        """Close the connection (idempotent).
+
+        The file leaves WAL mode on the way out (when no other connection holds it), so a
+        finished ledger is one self-contained file and later read-only readers leave no
+        ``-wal`` / ``-shm`` files beside it.
+        """
         try:
-            self._con.close()
-        except sqlite3.ProgrammingError:  # pragma: no cover - already closed
+            self._con.execute("PRAGMA journal_mode=DELETE")
+        except sqlite3.ProgrammingError:  # already closed
+            return
+        except sqlite3.OperationalError:  # another connection is using it: stay in WAL
             pass
+        self._con.close()
 
     # -- writing and reading ------------------------------------------------------------
     def commit(

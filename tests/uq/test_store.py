@@ -45,8 +45,8 @@ def test_metadata_and_trials_round_trip(tmp_path):
     assert meta["input_names"] == list(NAMES[0])
     assert set(meta["versions"]) == {"uqcat", "numpy", "scipy", "chaospy", "SALib", "joblib"}
     assert meta["versions"] == package_versions()
-    with sqlite3.connect(tmp_path / "a.sqlite") as con:
-        assert con.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    with sqlite3.connect(tmp_path / "a.sqlite") as con:  # WAL only while open for writing
+        assert con.execute("PRAGMA journal_mode").fetchone()[0] == "delete"
 
 
 def test_other_definition_seed_or_names_is_refused(tmp_path):
@@ -167,3 +167,17 @@ def test_annotations_are_kept_and_the_run_keys_protected(tmp_path):
         annotate_ledger(other, "k", "v")
     with pytest.raises(FileNotFoundError):
         annotate_ledger(tmp_path / "missing.sqlite", "k", "v")
+
+
+def test_a_closed_ledger_is_one_file_and_reading_it_adds_none(tmp_path):
+    path = tmp_path / "run.sqlite"
+    X = np.arange(12.0).reshape(6, 2)
+    with Ledger(path, input_names=["a", "b"], output_names=["y"]) as led:
+        led.commit(np.arange(len(X)), X, X[:, :1], np.full(len(X), "ok"), {}, np.zeros(len(X)))
+        assert (tmp_path / "run.sqlite-wal").exists()  # WAL while the run writes
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.sqlite"]
+    assert read_ledger(path).n_trials == len(X)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run.sqlite"]
+    with Ledger(path, input_names=["a", "b"], output_names=["y"]) as led:  # WAL again
+        assert led.load().n_trials == len(X)
+        assert (tmp_path / "run.sqlite-wal").exists()
