@@ -1,4 +1,4 @@
-"""Study sub-commands of the ``uqcat`` command line: check, run, report, size.
+"""Study sub-commands of the ``uqcat`` command line: check, run, report, compare, size.
 
 Each one is a few calls of :mod:`uqcat.study`, :mod:`uqcat.report` and :mod:`uqcat.uq.sizing`.
 Exit status as in :mod:`uqcat.cli`: 0 success, 1 the run failed, 2 invalid input; 130 after
@@ -176,6 +176,54 @@ def _report(args: argparse.Namespace) -> int:
         raise InputError(f"{out}: no such results folder")
     paths = write_outputs(out)
     print(f"report: {paths['report']}")
+    return EXIT_OK
+
+
+# --- compare -----------------------------------------------------------------------------
+
+def _add_compare(p: argparse.ArgumentParser) -> None:
+    """One output across finished runs: a table like the paper's Table 4 and its coverage
+    intervals against the nominal values (Figs. 15-16)."""
+    p.add_argument("dirs", nargs="+", help="results folders of finished runs")
+    p.add_argument("--output", default="nu", help="output name, as in summary.json (nu)")
+    p.add_argument("--level", default="0.95", help="coverage level, as in summary.json (0.95)")
+    p.add_argument("--png", help="also draw the coverage intervals into this PNG file")
+    p.add_argument("--json", action="store_true", help="print the rows as one JSON list")
+
+
+@command("compare", _add_compare)
+def _compare(args: argparse.Namespace) -> int:
+    from .study import compare_runs
+
+    rows = compare_runs(args.dirs, output=args.output, level=args.level)
+    if args.json:
+        print(json.dumps(rows, allow_nan=False))
+    else:
+        def g(v: object, digits: int = 4) -> str:
+            return "-" if v is None else f"{v:.{digits}g}"
+
+        print(f"| run | point | trials | nominal | mean | std | {float(args.level) * 100:g} % "
+              "interval | Lambda [%] |")
+        print("|---|---|---|---|---|---|---|---|")
+        for r in rows:
+            iv = r["coverage"]
+            interval = "-" if iv is None else f"[{g(iv[0])}, {g(iv[1])}]"
+            print(f"| {r['study']} | {r['point']} | {r['n_ok']} | {g(r['nominal'])} | "
+                  f"{g(r['mean'])} | {g(r['std'], 3)} | {interval} | "
+                  f"{g(r['lambda_percent'], 3)} |")
+    if args.png:
+        from .report.figures import close, coverage_figure
+
+        fig = coverage_figure(
+            [f"{r['study']} ({r['point']})" for r in rows], [r["coverage"] for r in rows],
+            [r["mean"] for r in rows], [r["nominal"] for r in rows], name=args.output,
+            level=args.level)
+        try:
+            fig.savefig(args.png, dpi=150)
+        except OSError as exc:
+            raise InputError(f"--png: cannot write {args.png}: {exc.strerror}") from None
+        finally:
+            close(fig)
     return EXIT_OK
 
 

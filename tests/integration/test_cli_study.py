@@ -304,3 +304,30 @@ def test_run_restores_the_sigterm_handler(tmp_path):
     assert main(["run", str(mc_study(tmp_path, trials=100)), "--out", str(tmp_path / "r"),
                  "--quiet"]) == 0
     assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_compare_tabulates_an_output_across_runs(tmp_path, capsys):
+    outs = []
+    for trials in (100, 200):
+        study = mc_study(tmp_path, trials=trials, name=f"s{trials}.toml")
+        outs.append(tmp_path / f"r{trials}")
+        assert main(["run", str(study), "--out", str(outs[-1]), "--quiet"]) == 0
+    capsys.readouterr()
+    png = tmp_path / "cmp.png"
+    assert main(["compare", *map(str, outs), "--output", "y", "--png", str(png)]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert len(table) == 2 + 2 and table[2].startswith("| ish-mc | study | 100 | - |")
+    assert png.stat().st_size > 1000
+    assert main(["compare", *map(str, outs), "--output", "y", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    for row, out in zip(rows, outs, strict=True):
+        y = strict_json(out / "summary.json")["points"][0]["outputs"]["y"]
+        assert row["mean"] == y["mean"] and row["coverage"] == y["coverage"]["0.95"]
+        assert row["nominal"] is None
+    # bad input: exit 2 with the folder and what is missing
+    assert main(["compare", str(outs[0]), "--output", "nu"]) == 2
+    assert "no output 'nu' (it has y)" in capsys.readouterr().err
+    assert main(["compare", str(outs[0]), "--output", "y", "--level", "0.5"]) == 2
+    assert "no 0.5 coverage interval" in capsys.readouterr().err
+    assert main(["compare", str(tmp_path / "missing")]) == 2
+    assert "not a results folder" in capsys.readouterr().err

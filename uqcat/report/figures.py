@@ -92,7 +92,7 @@ def coverage_figure(labels: Sequence[str], intervals: Sequence[Sequence[float]],
         ax.plot(nom, ypos, "D", color="C3", ms=6, label="nominal")
     ax.set_yticks(ypos, labels)
     ax.set_xlabel(label(name))
-    ax.set_ylim(-0.7, len(labels) - 0.3)
+    ax.set_ylim(len(labels) - 0.3, -0.7)  # the first point at the top
     ax.legend(fontsize=8, loc="best")
     ax.set_title(f"Coverage intervals of {label(name)}", fontsize=10)
     fig.tight_layout()

@@ -409,6 +409,51 @@ def _sequential_summary(a: Mapping[str, Any], y: np.ndarray) -> dict[str, Any]:
             "d": a["d"], "rel_error": a["rel_error"], "alpha": a["alpha"]}
 
 
+def compare_runs(folders: Sequence[str | os.PathLike[str]], *, output: str = "nu",
+                 level: str = "0.95") -> list[dict[str, Any]]:
+    """One output across the sweep points of several results folders (the paper's Table 4
+    and Figs. 15-16, whose scenarios are separate studies).
+
+    Each folder's ``summary.json`` is read (rebuilt from its ledgers when missing).
+
+    Returns
+    -------
+    list of dict
+        One row per folder and point: ``folder``, ``study``, ``point`` (its label), ``n_ok``,
+        ``nominal`` (None for analytic models), ``mean``, ``std``, ``coverage`` (``[low,
+        high]`` at ``level``, or None) and ``lambda_percent`` (Eq. 10).
+
+    Raises
+    ------
+    StudyError
+        A folder that holds no run, or a run without ``output`` or the coverage ``level``.
+    """
+    rows = []
+    for folder in folders:
+        path = Path(folder)
+        if not path.is_dir() or not any(path.glob("ledger-p*.sqlite")):
+            raise StudyError(f"{path}: not a results folder (no ledger-p*.sqlite)")
+        file = path / "summary.json"
+        summary = json.loads(file.read_text()) if file.exists() else summarize(path)
+        for point in summary["points"]:
+            outs = point.get("outputs", {})
+            if output not in outs:
+                raise StudyError(f"{path}: no output {output!r} (it has "
+                                 f"{', '.join(outs) or 'none'})")
+            o = outs[output]
+            if level not in o["coverage"]:
+                raise StudyError(f"{path}: no {level} coverage interval of {output!r} (levels "
+                                 f"{', '.join(o['coverage'])})")
+            lam = o["lambda_percent"]
+            rows.append({
+                "folder": str(path), "study": summary["study"], "point": point["label"],
+                "n_ok": point["n_ok"], "nominal": (point.get("nominal") or {}).get(output),
+                "mean": o["mean"], "std": o["std"], "coverage": o["coverage"][level],
+                "lambda_percent": lam.get(level) if isinstance(lam, dict) else lam,
+            })
+    return rows
+
+
 def write_outputs(out: str | os.PathLike[str], summary: Mapping[str, Any] | None = None,
                   *, figures: bool = True) -> dict[str, Path]:
     """Write ``summary.json``, ``trials.csv``, the figures and ``report.html`` into ``out``."""
