@@ -55,7 +55,8 @@ def _check(args: argparse.Namespace) -> int:
                           "runs": cost.runs, "runs_by_part": cost.runs_by_part,
                           "seconds_per_run": cost.seconds_per_run,
                           "per_run_source": cost.per_run_source, "workers": cost.workers,
-                          "estimated_s": cost.seconds, "upper_bound": cost.upper_bound}))
+                          "estimated_s": cost.seconds, "upper_bound": cost.upper_bound,
+                          "weights": cost.weights}))
         return EXIT_OK
     print(f"# {study.path}: valid")
     print(_toml(study.resolved()))
@@ -66,6 +67,8 @@ def _check(args: argparse.Namespace) -> int:
     parts = ", ".join(f"{k} {v}" for k, v in cost.runs_by_part.items())
     print(f"# model runs: {bound}{cost.runs} ({parts})")
     print(f"# per run: {cost.seconds_per_run:.3g} s ({cost.per_run_source})")
+    for part, weight in cost.weights.items():
+        print(f"#   a run of {part}: {weight:.2g} of that")
     print(f"# estimated time: {bound}{_duration(cost.seconds)} with {cost.workers} worker(s)")
     return EXIT_OK
 

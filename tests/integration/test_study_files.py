@@ -205,6 +205,17 @@ BROKEN = [
      "execution.workers: must be at least 1"),
     ("bad-backend", "c", "[errors]", '[execution]\nbackend = "mpi"\n[errors]',
      "execution.backend: expected one of loky, dask, ray"),
+    ("mf-on-analytic", "a", "trials = 20", "trials = 20\n[analysis.multifidelity]\n"
+     "trials = 40\ndt_s = 2e-3", "analysis.multifidelity: applies to monte_carlo analyses "
+     "of a catenary only"),
+    ("mf-on-lhs", "c", "trials = 20", 'trials = 20\nrule = "lhs"\n[analysis.multifidelity]\n'
+     "trials = 40\ndt_s = 2e-3", "analysis.multifidelity: needs a design whose first N rows"),
+    ("mf-too-few", "c", "trials = 20", "trials = 20\n[analysis.multifidelity]\ntrials = 10\n"
+     "dt_s = 2e-3", "analysis.multifidelity.trials: must be at least 20"),
+    ("mf-nothing-coarser", "c", "trials = 20", "trials = 20\n[analysis.multifidelity]\n"
+     "trials = 40", "analysis.multifidelity.element_length_m: give the coarse model's"),
+    ("mf-unknown-key", "c", "trials = 20", "trials = 20\n[analysis.multifidelity]\n"
+     "trials = 40\ndt = 2e-3", "analysis.multifidelity.dt: unknown key"),
     ("spacing-groups", "c", '"monte_carlo"\ntrials = 20',
      '"sobol"\nsamples = 8\ngroups = ["type", "cantilever"]',
      "analysis.groups: expected one of type, dropper, span"),
@@ -254,3 +265,17 @@ def test_a_real_process_exits_2_without_traceback(tmp_path):
     assert proc.returncode == 2
     assert "analysis.trials: must be at least 2" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_multifidelity_runs_and_cost(tmp_path):
+    text = GOOD_CATENARY.replace("trials = 20", "trials = 20\n[analysis.multifidelity]\n"
+                                 "trials = 200\nelement_length_m = 1.2\ndt_s = 2e-3")
+    study = load_study(write(tmp_path, text))
+    cost = estimate_cost(study, workers=1)
+    assert cost.runs_by_part["mflo"] == 200 and cost.weights["mflo"] == pytest.approx(0.25)
+    plain = estimate_cost(load_study(write(tmp_path, GOOD_CATENARY, "p.toml")), workers=1)
+    assert cost.seconds == pytest.approx(plain.seconds + 200 * 0.25 * plain.seconds_per_run)
+    with pytest.raises(StudyError, match=r"exceeds analysis\.multifidelity\.trials"):
+        from uqcat.study import with_trials
+
+        with_trials(study, 300)

@@ -208,10 +208,36 @@ def build_report(out: str | Path, summary: Mapping[str, Any] | None = None, *,
         body.append(_table(["point", "output", f"mean, first {st['report']['first_trials']}",
                             "mean, all", "relative error [%]", "μ/σ", "N"], rows, left=2))
 
+    # multifidelity estimates -------------------------------------------------------------
+    if any("multifidelity" in p["outputs"][n] for p in points for n in names):
+        mf_cfg = st["analysis"].get("multifidelity") or {}
+        coarse = ", ".join(f"{k} = {v:g}" for k, v in mf_cfg.items()
+                           if k != "trials" and v is not None)
+        body.append("<h2>Multifidelity estimates</h2><p>The coarse model "
+                    f"({html.escape(coarse)}) on the same installed catenaries as a control "
+                    "variate (<code>uqcat.uq.multifidelity</code>): estimate ± standard error, "
+                    "against the exact trials alone, and the number of exact trials the "
+                    "estimate is worth.</p>")
+        rows = []
+        for p in points:
+            for n in names:
+                b = p["outputs"][n].get("multifidelity")
+                if b is None or "error" in b:
+                    continue
+                for stat in ("mean", "std"):
+                    r = b[stat]
+                    rows.append([p["label"], F.label(n), stat, b["rho"],
+                                 f"{_fmt(r['hi_only'])} ± {_fmt(r['hi_only_std_error'], 2)}",
+                                 f"{_fmt(r['estimate'])} ± {_fmt(r['std_error'], 2)}",
+                                 b["n_pairs"], b["n_lo"], r["equivalent_hi_trials"]])
+        body.append(_table(["point", "output", "statistic", "ρ", "exact trials alone",
+                            "multifidelity", "exact", "coarse", "worth exact trials"], rows,
+                           left=3))
+
     # PDFs (Figs. 11-14) -----------------------------------------------------------------
     body.append("<h2>Probability density functions (Figs. 11-14)</h2>")
     for p in points:
-        key = next(k for k in run.ledgers if k[0] == p["index"] and k[1] != "msets")
+        key = next(k for k in run.ledgers if k[0] == p["index"] and k[1] not in ("msets", "mflo"))
         data = run.ledgers[key]
         sample = data.Y
         if key[1].startswith("sobol-"):
@@ -411,7 +437,7 @@ def _presag_html(points: Sequence[Mapping[str, Any]], run: Any, figs: _Figures, 
 
 
 def _ledger_mean(run: Any, index: int, name: str) -> float | None:
-    key = next((k for k in run.ledgers if k[0] == index and k[1] != "msets"), None)
+    key = next((k for k in run.ledgers if k[0] == index and k[1] not in ("msets", "mflo")), None)
     if key is None:
         return None
     d = run.ledgers[key]

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,10 +20,13 @@ class CostEstimate:
     per_run_source: str
     workers: int
     upper_bound: bool = False
+    #: cost of a run of a part relative to ``seconds_per_run`` (1 when absent)
+    weights: dict[str, float] = field(default_factory=dict)
 
     @property
     def seconds(self) -> float:
-        return self.runs * self.seconds_per_run / max(1, self.workers)
+        runs = sum(n * self.weights.get(part, 1.0) for part, n in self.runs_by_part.items())
+        return runs * self.seconds_per_run / max(1, self.workers)
 
 
 def runs_per_point(study: Study) -> dict[str, int]:
@@ -41,6 +44,8 @@ def runs_per_point(study: Study) -> dict[str, int]:
             out[f"sobol-{grouping}"] = int(a.samples) * step  # type: ignore[operator]
     if a.msets is not None and a.msets["source"] == "fresh":
         out["msets"] = a.msets["sets"] * sum(a.msets["trials"])
+    if a.multifidelity is not None:
+        out["mflo"] = int(a.multifidelity["trials"])
     if study.is_catenary:
         out["nominal"] = 1
         out["spectra"] = min(study.report["spectra_trials"], _main_trials(study))
@@ -88,6 +93,24 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
             model(x)
         per = (time.perf_counter() - t0) / reps
         source = "measured with one run" if study.is_catenary else f"measured ({reps} runs)"
+    weights = {}
+    if study.analysis.multifidelity is not None:
+        weights["mflo"] = coarse_cost_ratio(study)
     return CostEstimate(runs=runs, runs_by_part=runs_by_part, seconds_per_run=per,
                         per_run_source=source, workers=workers,
-                        upper_bound=study.analysis.method == "sequential")
+                        upper_bound=study.analysis.method == "sequential", weights=weights)
+
+
+def coarse_cost_ratio(study: Study) -> float:
+    """Cost of a coarse run of ``[analysis.multifidelity]`` against a full one, from the
+    discretisation: proportional to the number of elements and of time steps (measured on the
+    benchmark: 0.30 for 1.2 m and 2 ms against 0.6 m and 1 ms, where this gives 0.25)."""
+    mf = study.analysis.multifidelity
+    if mf is None:
+        return 1.0
+    ratio = 1.0
+    if mf["element_length_m"] is not None:
+        ratio *= study.catenary_at(study.points[0]).element_length / mf["element_length_m"]
+    if mf["dt_s"] is not None:
+        ratio *= study.model.dt_s / mf["dt_s"]
+    return ratio

@@ -7,6 +7,7 @@ path and what was expected.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import os
@@ -24,6 +25,7 @@ MODEL_KINDS = ("catenary", *ANALYTIC_KINDS)
 SOLVERS = ("offline-online", "direct", "fast")
 ANALYSIS_METHODS = ("monte_carlo", "sequential", "sobol", "pce")
 DESIGN_RULES = ("random", "lhs", "sobol", "halton")
+NESTED_RULES = ("random", "sobol", "halton")  # the first N rows of M are the N-row design
 GROUPINGS = ("type", "dropper", "span")
 ERROR_TYPES = ("dropper_length", "dropper_spacing", "support_height")
 SUPPORT_MODES = ("common", "independent", "steady_arm_only")
@@ -110,6 +112,7 @@ class AnalysisConfig:
     sizing: dict[str, Any] | None = None
     bootstrap: dict[str, Any] | None = None
     msets: dict[str, Any] | None = None
+    multifidelity: dict[str, Any] | None = None
 
 
 @dataclass(frozen=True)
@@ -249,8 +252,23 @@ class Study:
         changes.update({SWEEP_KEYS[k]: v for k, v in point.changes.items()})
         return vary(cat, **changes) if changes else cat
 
-    def build_model(self, point: Point) -> Any:
-        """The black-box model of a sweep point (picklable)."""
+    def build_model(self, point: Point, *, fidelity: str = "high") -> Any:
+        """The black-box model of a sweep point (picklable).
+
+        ``fidelity="low"``: the coarse model of ``[analysis.multifidelity]`` (the same
+        installed catenaries, its element length and time step).
+        """
+        if fidelity == "low":
+            from ..catenary.spec import vary
+
+            mf = self.analysis.multifidelity
+            if mf is None:
+                raise ValueError("the study has no [analysis.multifidelity]")
+            high = self.build_model(point)
+            cat = high.catenary
+            if mf["element_length_m"] is not None:
+                cat = vary(cat, element_length=mf["element_length_m"])
+            return dataclasses.replace(high, catenary=cat, dt=mf["dt_s"] or high.dt)
         if not self.is_catenary:
             from ..uq.analytic import SlowModel, make_analytic
 
@@ -664,6 +682,27 @@ def _parse_analysis(root: Section, kind: str, outputs: tuple[str, ...],
         kw["pilot"] = sec.integer("pilot", 200, minimum=2)
         kw["batch"] = sec.integer("batch", 50, minimum=1)
         kw["max_trials"] = sec.integer("max_trials", 100_000, minimum=kw["pilot"])
+    if "multifidelity" in sec.data:
+        if method != "monte_carlo" or kind != "catenary":
+            raise sec.error("multifidelity", "applies to monte_carlo analyses of a catenary "
+                                             f"only (method is {method!r}, model {kind!r})")
+        if kw["rule"] not in NESTED_RULES:
+            raise sec.error("multifidelity", "needs a design whose first N rows are the N-trial "
+                                             f"design: rule = one of {', '.join(NESTED_RULES)} "
+                                             f"(rule is {kw['rule']!r})")
+        t = sec.table("multifidelity")
+        mf = {
+            "trials": t.integer("trials", minimum=kw["trials"]),
+            "element_length_m": (t.number("element_length_m", positive=True)
+                                 if "element_length_m" in t.data else None),
+            "dt_s": t.number("dt_s", positive=True) if "dt_s" in t.data else None,
+        }
+        t.used.update(("element_length_m", "dt_s"))
+        t.finish()  # a misspelt key first: it explains a missing one
+        if mf["element_length_m"] is None and mf["dt_s"] is None:
+            raise t.error("element_length_m", "give the coarse model's element_length_m "
+                                              "and/or dt_s")
+        kw["multifidelity"] = mf
     post = method in ("monte_carlo", "sequential")
     for name in ("sizing", "bootstrap", "msets"):
         if name in sec.data and not post:
@@ -831,6 +870,9 @@ def with_trials(study: Study, n: int) -> Study:
     a = study.analysis
     if n < 2:
         raise StudyError(f"--trials: must be at least 2, got {n}")
+    if a.multifidelity is not None and n > a.multifidelity["trials"]:
+        raise StudyError(f"--trials: {n} exceeds analysis.multifidelity.trials "
+                         f"({a.multifidelity['trials']}), the coarse trials")
     if a.method in ("monte_carlo", "pce"):
         new = replace(a, trials=n)
     elif a.method == "sobol":

@@ -66,6 +66,9 @@ def _design(study: Study, model: Any, part: str) -> tuple[np.ndarray, Any]:
     if part in ("mc", "pce"):
         return design(dist, int(a.trials), rule=a.rule,  # type: ignore[arg-type]
                       rng=spawn(study.seed, "design")), None
+    if part == "mflo":  # the coarse model on the first M rows of the same design stream
+        return design(dist, int(a.multifidelity["trials"]), rule=a.rule,  # type: ignore[index]
+                      rng=spawn(study.seed, "design")), None
     if part.startswith("sobol-"):
         grouping = part[len("sobol-"):]
         if grouping == "inputs":
@@ -221,8 +224,9 @@ def run_study(
             model = study.build_model(point)
             parts = [p for p in runs_per_point(study) if p not in ("nominal", "spectra")]
             for part in parts:
+                part_model = study.build_model(point, fidelity="low") if part == "mflo" else model
                 path = ledger_path(out_dir, point.index, part)
-                led = _ledger(study, path, point, part, model)
+                led = _ledger(study, path, point, part, part_model)
                 if retry_failed and (n := led.forget_failed()):
                     say(f"point {point.index + 1}: {n} failed trial(s) of {part} to retry")
                 try:
@@ -233,8 +237,8 @@ def run_study(
                     if part == "sequential":
                         _run_sequential(study, model, run_trials, common)
                     else:
-                        X, _ = _design(study, model, part)
-                        run_trials(model, X, **common)
+                        X, _ = _design(study, part_model, part)
+                        run_trials(part_model, X, **common)
                 finally:
                     led.close()
             if study.is_catenary:

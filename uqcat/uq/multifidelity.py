@@ -173,7 +173,7 @@ def control_variate(
     v_hi_n, v_lo_n, c_n = _at(terms, n)
     if not v_lo_n > 0.0:
         raise ValueError("the low-fidelity output is constant over the pairs")
-    rho = float(np.corrcoef(hi, lo)[0, 1])
+    rho = float(np.corrcoef(hi, lo)[0, 1]) if np.ptp(hi) > 0 else 0.0
     rho_stat = float(c_n / math.sqrt(v_hi_n * v_lo_n)) if v_hi_n > 0 else 0.0
 
     def stat(y: np.ndarray) -> float:
