@@ -5,16 +5,14 @@ uqcat.uq.multifidelity on the two ledgers."""
 from __future__ import annotations
 
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import CATENARY_FILE, PANTOGRAPH_FILE
 
 from uqcat.cli import main
 
-ROOT = Path(__file__).resolve().parents[2]
-CATENARY = (ROOT / "models" / "catenary" / "benchmark.toml").as_posix()
-PANTOGRAPH = (ROOT / "models" / "pantograph" / "benchmark.toml").as_posix()
+CATENARY, PANTOGRAPH = CATENARY_FILE.as_posix(), PANTOGRAPH_FILE.as_posix()
 
 STUDY = f"""
 [study]
