@@ -145,3 +145,23 @@ def test_an_overshooting_newton_step_is_damped(nominal):
     installed = apply_deviations(nominal, space.deviations(x))
     assert installed.residual < 1e-4
     assert installed.iterations > 5  # the damped steps were needed
+
+
+def test_the_line_search_does_not_stall_on_a_coarse_mesh(benchmark_catenary):
+    """Trials 50 and 79 of studies/combined.toml on 1.2 m elements (the coarse model of
+    the multifidelity study): backtracking judged by the largest residual entry stalled at
+    steps of 1/64 (1.6e3 and 8.5e2 N left after 40 iterations); judged by the Euclidean
+    norm, along which Newton's direction descends, both converge."""
+    from uqcat.catenary.spec import vary
+    from uqcat.model import error_space
+    from uqcat.simulation import nominal_state
+    from uqcat.uq.sampling import design, spawn
+
+    cat = vary(benchmark_catenary, element_length=1.2)
+    space = error_space(cat, {"dropper_length": 6.6e-3, "support_height": 0.02})
+    X = design(space.distribution, 80, rng=spawn(15, "design"))
+    nominal = nominal_state(cat)
+    for i in (50, 79):
+        installed = apply_deviations(nominal, space.deviations(X[i]))
+        assert installed.residual < 1e-4
+        assert installed.iterations < 30

@@ -358,6 +358,7 @@ def solve_static(
     free = np.flatnonzero(~static_fixed(model))
     r, k = model.residual(q, p)
     err = float(np.max(np.abs(r[free])))
+    merit = float(np.linalg.norm(r[free]))
     for it in range(1, max_iter + 1):
         if err < tol:
             return StaticState(model, q, p.copy(), it - 1, err, time.perf_counter() - t0)
@@ -365,17 +366,22 @@ def solve_static(
         if not np.all(np.isfinite(step)):
             break
         # Newton with backtracking: a dropper that slackens or tightens within the step
-        # changes the tangent abruptly, and a full step can then overshoot
+        # changes the tangent abruptly, and a full step can then overshoot. The step is
+        # judged by the Euclidean norm of the residual, for which Newton's direction is a
+        # descent direction (Armijo's condition); the largest entry, the convergence
+        # measure, need not fall along it, and judging by it stalled coarse meshes at
+        # steps of 1/64.
         alpha = 1.0
         while True:
             trial = q.copy()
             trial[free] += alpha * step
             r_t, k_t = model.residual(trial, p)
-            err_t = float(np.max(np.abs(r_t[free])))
-            if err_t < err or alpha < 1.0 / 64:
+            merit_t = float(np.linalg.norm(r_t[free]))
+            if merit_t <= (1.0 - 1e-4 * alpha) * merit or alpha < 1.0 / 64:
                 break
             alpha *= 0.5
-        q, r, k, err = trial, r_t, k_t, err_t
+        q, r, k, merit = trial, r_t, k_t, merit_t
+        err = float(np.max(np.abs(r[free])))
     raise ConvergenceError(
         f"static equilibrium did not converge in {max_iter} iterations "
         f"(largest residual {err:.3e} N, tolerance {tol:.1e} N)"
