@@ -90,3 +90,15 @@ def test_the_summary_holds_the_control_variate_estimates(run):
     assert "error" in p["outputs"]["t_cl_percent"]["multifidelity"]
     html = (out / "report.html").read_text(encoding="utf-8")
     assert "Multifidelity estimates" in html and "worth exact trials" in html
+    assert "element_length_m = 1.2" in html and "dt_s = 0.002" in html
+    # the coarse model is part of what identifies the results
+    assert s["definition"]["analysis"]["multifidelity"] == {
+        "trials": 14, "element_length_m": 1.2, "dt_s": 2e-3}
+
+
+def test_check_prints_the_coarse_model(run, capsys):
+    study, _ = run
+    assert main(["check", str(study)]) == 0
+    out = capsys.readouterr().out
+    assert "multifidelity = {trials = 14, element_length_m = 1.2, dt_s = 0.002}" in out
+    assert "mflo 14" in out

@@ -210,9 +210,10 @@ class Study:
             analysis["groups"] = list(analysis["groups"])
             if analysis["groups"] != ["table"]:
                 analysis.pop("group_table", None)
-        for sub in ("sizing", "bootstrap", "msets"):
+        for sub in ("sizing", "bootstrap", "msets", "multifidelity"):
             if getattr(self.analysis, sub) is not None:
-                analysis[sub] = dict(getattr(self.analysis, sub))
+                analysis[sub] = {k: v for k, v in getattr(self.analysis, sub).items()
+                                 if v is not None}
         out: dict[str, Any] = {
             "study": {"name": self.name, "seed": self.seed, "description": self.description},
             "model": model,
