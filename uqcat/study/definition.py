@@ -49,9 +49,9 @@ DEFAULT_CATENARY_OUTPUTS = ("nu", "t_cl_percent", "dz_max_mm", "f_max_n", "ss_ma
 #: 0.6 m elements, as ``benchmarks/simulate.py`` measured it on the project's 2-core machine
 #: when idle: offline-online 12.9 s plus about 1 s of statics, direct 85 s (the
 #: run stops one span after the measurement window, 10,560 steps).
-#: ``fast`` is a provisional figure until its benchmark measures it.
+#: ``fast``: ``benchmarks/throughput.py`` on 20 spans, batches of 32 at 40 Hz (docs/fast.md).
 #: ``uqcat check --measure`` times one run instead.
-SOLVER_SECONDS = {"offline-online": 14.0, "direct": 86.0, "fast": 1.0}
+SOLVER_SECONDS = {"offline-online": 14.0, "direct": 86.0, "fast": 9.5}
 _REFERENCE = {"n_spans": 20, "speed_kmh": 300.0, "dt_s": 1e-3}
 
 
