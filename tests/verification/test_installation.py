@@ -165,3 +165,34 @@ def test_the_line_search_does_not_stall_on_a_coarse_mesh(benchmark_catenary):
         installed = apply_deviations(nominal, space.deviations(X[i]))
         assert installed.residual < 1e-4
         assert installed.iterations < 30
+
+
+def test_load_steps_reach_the_equilibrium_newton_misses(benchmark_catenary):
+    """Trial 128 of studies/combined.toml on 1.2 m elements: from the nominal state, Newton
+    stalls at 827 N with three droppers slack (their force law's kink within the step); the
+    deviations applied in load steps reach the equilibrium, and on a trial Newton solves
+    directly the load steps give the same state."""
+    from uqcat.catenary.installation import _in_load_steps, installed_problem
+    from uqcat.catenary.spec import vary
+    from uqcat.catenary.statics import ConvergenceError, solve_static
+    from uqcat.model import error_space
+    from uqcat.simulation import nominal_state
+    from uqcat.uq.sampling import design, spawn
+
+    cat = vary(benchmark_catenary, element_length=1.2)
+    space = error_space(cat, {"dropper_length": 6.6e-3, "support_height": 0.02})
+    X = design(space.distribution, 129, rng=spawn(15, "design"))
+    nominal = nominal_state(cat)
+    hard = space.deviations(X[128])
+    installed = apply_deviations(nominal, hard)
+    assert installed.residual < 1e-4
+    # the direct solve alone does fail on it
+    model, start, end = installed_problem(nominal, hard)
+    with pytest.raises(ConvergenceError):
+        solve_static(model, *end)
+    # an easy trial: one solve and four load steps agree
+    easy = space.deviations(X[3])
+    direct = apply_deviations(nominal, easy)
+    model, start, end = installed_problem(nominal, easy)
+    stepped = _in_load_steps(model, start, end, steps=(4,))
+    assert np.max(np.abs(stepped.q - direct.q)) < 1e-8

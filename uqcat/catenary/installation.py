@@ -26,7 +26,10 @@ import numpy as np
 from .assembly import FEModel, build_model
 from .mesh import MESSENGER, nominal_dropper_x
 from .spec import Catenary
-from .statics import StaticState, form_find, solve_static
+from .statics import ConvergenceError, StaticState, form_find, solve_static, static_fixed
+
+#: Load steps tried, in turn, when the installed equilibrium is not reached in one solve.
+LOAD_STEPS = (4, 16)
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,17 +88,51 @@ def apply_deviations(nominal: StaticState, deviations: Deviations) -> StaticStat
     StaticState
         The static equilibrium of the installed catenary. Its model is the nominal one unless
         the droppers were moved.
+
+    Raises
+    ------
+    ConvergenceError
+        If neither one Newton solve nor the load steps of :data:`LOAD_STEPS` reach it.
+    """
+    model, start, end = installed_problem(nominal, deviations)
+    try:
+        return solve_static(model, *end)
+    except ConvergenceError:
+        pass
+    # Newton from the nominal state can stall where droppers slacken within its step (their
+    # force law has a kink at zero); the deviations applied in load steps, each solve
+    # started from the previous equilibrium, stay within reach of each
+    return _in_load_steps(model, start, end)
+
+
+def installed_problem(
+    nominal: StaticState, deviations: Deviations
+) -> tuple[FEModel, tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """The static problem of an installed catenary, before it is solved (sections 4.1-4.3).
+
+    Returns
+    -------
+    model : FEModel
+        The nominal model, or the one with the droppers moved.
+    start : (q, p)
+        The equilibrium the deviations start from: the nominal form-finding, or the
+        form-finding with the droppers moved.
+    end : (q, p)
+        Its coordinates with the supports moved (the starting guess of the solve) and the
+        installed reference lengths.
     """
     cat = nominal.model.catenary
     deviations.check(cat)
     model: FEModel = nominal.model
     q, p = nominal.q.copy(), nominal.p.copy()
+    start = (q.copy(), p.copy())
     if np.any(deviations.dropper_spacing != 0):
         # section 4.2, step 2: form-finding with the droppers moved along the wires
         x = nominal_dropper_x(cat.layout) + deviations.dropper_spacing
         model = build_model(cat, dropper_x=x)
         moved = form_find(model)
         q, p = moved.q.copy(), moved.p.copy()
+        start = (q.copy(), p.copy())
         # step 3: the nominal dropper lengths restored on the moved droppers
         p[model.params.droppers] = nominal.p[nominal.model.params.droppers]
     p[model.params.droppers] += deviations.dropper_length
@@ -105,8 +142,27 @@ def apply_deviations(nominal: StaticState, deviations: Deviations) -> StaticStat
     interior = mesh.support_cols[1:-1]
     if len(model.spring_dofs):
         q[model.spring_dofs[1:-1, 0]] += deviations.messenger_support
-        q[mesh.node_dofs[MESSENGER, interior, 2]] += deviations.messenger_support
-    else:
-        q[mesh.node_dofs[MESSENGER, interior, 2]] += deviations.messenger_support
+    q[mesh.node_dofs[MESSENGER, interior, 2]] += deviations.messenger_support
     q[mesh.hinge_dofs[:, 2]] += deviations.steady_arm
-    return solve_static(model, q, p)
+    return model, start, (q, p)
+
+
+def _in_load_steps(model: FEModel, start: tuple[np.ndarray, np.ndarray],
+                   end: tuple[np.ndarray, np.ndarray],
+                   steps: tuple[int, ...] = LOAD_STEPS) -> StaticState:
+    """Solve with the supports and reference lengths moved from ``start`` to ``end`` in
+    ``n`` equal steps, for each ``n`` of ``steps`` until one succeeds."""
+    (q0, p0), (q1, p1) = start, end
+    fixed = static_fixed(model)
+    error: ConvergenceError | None = None
+    for n in steps:
+        q = q0.copy()
+        try:
+            for s in np.arange(1, n + 1) / n:
+                q[fixed] = q0[fixed] + s * (q1[fixed] - q0[fixed])
+                state = solve_static(model, q, p0 + s * (p1 - p0))
+                q = state.q.copy()
+            return state
+        except ConvergenceError as exc:
+            error = exc
+    raise ConvergenceError(f"{error} (also in {', '.join(map(str, steps))} load steps)")
