@@ -3,7 +3,8 @@
 The public API in a few names: model files to specifications (``load_catenary``,
 ``load_pantograph``), one deterministic run (``simulate``), the installed catenary as a black
 box for chaospy and SALib (``InstalledCatenaryModel``, ``error_space``), and the runner with
-its SQLite ledger (``run_trials``, ``Ledger``). Names are imported on first use, so that
+its SQLite ledger (``run_trials``, ``Ledger``), and study files (``load_study``,
+``run_study``, ``summarize``). Names are imported on first use, so that
 ``import uqcat`` stays cheap for worker processes and the command line.
 """
 
@@ -29,6 +30,9 @@ _EXPORTS = {
     "simulate": "uqcat.simulation",
     "target_mean_force": "uqcat.simulation",
     "Ledger": "uqcat.store",
+    "load_study": "uqcat.study",
+    "run_study": "uqcat.study",
+    "summarize": "uqcat.study",
 }
 
 __all__ = sorted([*_EXPORTS, "__version__"])
