@@ -22,6 +22,7 @@ follows from ``v_{n+1} = (2 / dt) (u_{n+1} - u_n) - v_n``. Both integrators use 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -161,6 +162,19 @@ class CoupledModel:
             np.add.at(rhs, self.b_index[act].ravel(), (f[1 + act, None] * self.b_coef[act]).ravel())
 
 
+def newmark_operators(M: sp.spmatrix, C: sp.spmatrix, K: sp.spmatrix,
+                      coef: Any) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+    """The average-acceleration operators of ``M a + C v + K u = F``.
+
+    Returns ``K_eff = K + (2 / dt) C + (4 / dt^2) M`` (symmetrised) and the history operators
+    ``Hu = K_eff - 2 K`` and ``Hv = (4 / dt) M``, so that ``K_eff u_{n+1} = Hu u_n + Hv v_n +
+    F_{n+1} + F_n``.
+    """
+    keff = (K + coef.a1 * C + coef.a0 * M).tocsr()
+    keff = ((keff + keff.T) * 0.5).tocsr()
+    return keff, (keff - 2.0 * K).tocsr(), (coef.a2 * M).tocsr()
+
+
 def build_coupled(
     system: LinearSystem,
     pantograph: Pantograph,
@@ -194,10 +208,9 @@ def build_coupled(
     M = full(Mc, pantograph.M)
     C = full(Cc, pantograph.C)
     K = full(Kc, pantograph.K)
-    keff = (K + coef.a1 * C + coef.a0 * M).tocsr()
-    keff = ((keff + keff.T) * 0.5).tocsr()
+    keff, Hu, Hv = newmark_operators(M, C, K, coef)
     factor = BandedCholesky(keff)
-    H = sp.hstack([keff - 2.0 * K, coef.a2 * M]).tocsr()
+    H = sp.hstack([Hu, Hv]).tocsr()
     b_index, b_coef = dropper_vectors(system)
     b_index = np.where(np.asarray(system.dropper_dofs).reshape(-1, 6) >= 0, inv[b_index], 0)
     sa = np.asarray(system.steady_arm_dofs, dtype=np.int64)

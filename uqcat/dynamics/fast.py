@@ -52,7 +52,7 @@ from uqcat.catenary.sensitivity import input_vector, static_sensitivity
 from uqcat.catenary.statics import static_fixed
 from uqcat.dynamics.banded import BandedCholesky, rcm_permutation
 from uqcat.dynamics.contact import dropper_vectors, locate_contact
-from uqcat.dynamics.coupled import newmark_coefficients
+from uqcat.dynamics.coupled import newmark_coefficients, newmark_operators
 from uqcat.dynamics.lcp import solve_active_set
 from uqcat.dynamics.modal import modal_basis
 
@@ -412,10 +412,8 @@ def _full_newmark(system, perm, coef):
     inv[perm] = np.arange(n)
     Mp = sp.csr_matrix(system.M)[perm][:, perm]
     Kp = sp.csr_matrix(system.K)[perm][:, perm]
-    Cp = system.alpha_r * Mp + system.beta_r * Kp
-    keff = (Kp + coef.a1 * Cp + coef.a0 * Mp).tocsr()
-    keff = ((keff + keff.T) * 0.5).tocsr()
-    return inv, BandedCholesky(keff), (keff - 2.0 * Kp).tocsr(), (coef.a2 * Mp).tocsr()
+    keff, Hu, Hv = newmark_operators(Mp, system.alpha_r * Mp + system.beta_r * Kp, Kp, coef)
+    return inv, BandedCholesky(keff), Hu, Hv
 
 
 def _moving_residual(system, perm, kfac, coef, pts, cz, b_index, b_coef, sa, psi, omega2,
