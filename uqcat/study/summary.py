@@ -196,11 +196,11 @@ def summarize(out: str | os.PathLike[str]) -> dict[str, Any]:
                 grouping = part[len("sobol-"):]
                 o.setdefault("sobol_by", {})[grouping] = block
                 merged = o.setdefault("sobol", {"first": {}, "first_conf": {}, "total": {},
-                                                "total_conf": {}})
-                for key in merged:
+                                                "total_conf": {}, "n_base": res.n_base,
+                                                "n_evaluations": 0})
+                for key in ("first", "first_conf", "total", "total_conf"):
                     merged[key].update(block[key])
-                o["sobol"]["n_base"] = res.n_base
-                o["sobol"]["n_evaluations"] = res.n_evaluations
+                merged["n_evaluations"] += res.n_evaluations  # every grouping's runs
         # multifidelity: the coarse model as a control variate
         if "mflo" in parts:
             mf = _multifidelity(data, parts["mflo"], names)

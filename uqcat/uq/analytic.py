@@ -18,7 +18,9 @@ References
 Ishigami T., Homma T. (1990), An importance quantification technique in uncertainty analysis
 for computer models. Sobol' I.M. (1993/2001) for the G function; closed forms as in
 Saltelli A. et al. (2010), Variance based sensitivity analysis of model output, Comput. Phys.
-Commun. 181, 259-270.
+Commun. 181, 259-270. :class:`GroupedQuadratic`: a second-order Hermite expansion, whose
+grouped indices follow from the orthogonality of its terms (Sudret 2008, Reliab. Eng. Syst.
+Saf. 93:964).
 """
 
 from __future__ import annotations
@@ -38,6 +40,7 @@ __all__ = [
     "ANALYTIC_MODELS",
     "ExpensiveSetupModel",
     "FaultyModel",
+    "GroupedQuadratic",
     "Ishigami",
     "LinearGaussian",
     "SlowModel",
@@ -335,6 +338,224 @@ class FaultyModel:
         Y = np.array(self.inner(X), dtype=float)
         Y[bad] = np.nan
         return Y
+
+
+@dataclass(frozen=True, eq=False)
+class GroupedQuadratic:
+    """A sum of orthogonal Hermite terms with closed-form indices for any grouping.
+
+    ``y = sum_i a_i x_i + sum_i c_i (x_i^2 - 1) + sum_p b_p x_{i_p} x_{j_p}``, ``x_i ~ N(0, 1)``
+    independent. The terms are orthogonal with variances ``a_i^2``, ``2 c_i^2`` and ``b_p^2``
+    (Hermite polynomials), so for a group ``G`` of inputs
+
+    * closed (first-order) variance ``V_G = sum_{i in G} (a_i^2 + 2 c_i^2)
+      + sum_{p: i_p, j_p in G} b_p^2``,
+    * total variance ``VT_G = sum_{i in G} (a_i^2 + 2 c_i^2) + sum_{p: i_p or j_p in G} b_p^2``.
+
+    :meth:`layered` builds the layout of a row of ``n_blocks`` repeated blocks with
+    ``n_positions`` positions and ``n_kinds`` kinds of input at each position, and one
+    ``boundary`` input between neighbouring blocks, with three groupings (``"kind"``,
+    ``"position"``, ``"block"``) and interactions within and across their groups.
+
+    Attributes
+    ----------
+    a, c : ndarray, shape (d,)
+    pairs : ndarray of int, shape (n_pairs, 2)
+        Distinct inputs ``(i_p, j_p)`` of the interaction terms, ``i_p != j_p``.
+    b : ndarray, shape (n_pairs,)
+    labels : dict of str to tuple of str
+        Named groupings: one group label per input.
+    unit_inputs : bool
+        Take ``u ~ U(0, 1)`` and map it to ``x = Phi^-1(u)`` inside the call (scipy's
+        ``ndtri``), so that designs on the unit cube skip chaospy's inverse CDFs, which cost
+        seconds for a few hundred inputs.
+    """
+
+    a: np.ndarray
+    c: np.ndarray
+    pairs: np.ndarray
+    b: np.ndarray
+    labels: dict[str, tuple[str, ...]]
+    unit_inputs: bool = False
+
+    def __post_init__(self) -> None:
+        d = self.a.size
+        if self.c.shape != (d,) or self.b.shape != (len(self.pairs),):
+            raise ValueError("a, c must have shape (d,) and b one value per pair")
+        if len(self.pairs) and (np.any(self.pairs[:, 0] == self.pairs[:, 1])
+                                or self.pairs.min() < 0 or self.pairs.max() >= d):
+            raise ValueError("pairs must name two distinct inputs in 0..d-1")
+        for name, lab in self.labels.items():
+            if len(lab) != d:
+                raise ValueError(f"grouping {name!r}: {len(lab)} labels for {d} inputs")
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return tuple(f"x{i + 1}" for i in range(self.a.size))
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return ("y",)
+
+    @property
+    def distribution(self) -> Any:
+        import chaospy
+
+        law = chaospy.Uniform if self.unit_inputs else chaospy.Normal
+        return chaospy.J(*[law(0.0, 1.0) for _ in range(self.a.size)])
+
+    def __call__(self, X: Any) -> np.ndarray:
+        X = _check_x(X, self.a.size)
+        if self.unit_inputs:
+            from scipy.special import ndtri
+
+            X = ndtri(X)
+        y = X @ self.a + (X**2 - 1.0) @ self.c
+        if len(self.pairs):
+            y = y + (X[:, self.pairs[:, 0]] * X[:, self.pairs[:, 1]]) @ self.b
+        return y[:, None]
+
+    def mean(self) -> float:
+        return 0.0
+
+    def variance(self) -> float:
+        return float(np.sum(self.a**2) + 2 * np.sum(self.c**2) + np.sum(self.b**2))
+
+    def covariance(self, other: GroupedQuadratic) -> float:
+        """``Cov(y, y_other)`` of two models on the same inputs and pairs."""
+        if not np.array_equal(self.pairs, other.pairs):
+            raise ValueError("the two models must have the same interaction pairs")
+        return float(self.a @ other.a + 2 * self.c @ other.c + self.b @ other.b)
+
+    def correlation(self, other: GroupedQuadratic) -> float:
+        return self.covariance(other) / math.sqrt(self.variance() * other.variance())
+
+    def groups(self, by: str) -> tuple[str, ...]:
+        """The group label of every input for a named grouping (or ``"inputs"``)."""
+        if by == "inputs":
+            return self.input_names
+        try:
+            return self.labels[by]
+        except KeyError:
+            raise ValueError(f"unknown grouping {by!r}; choose one of "
+                             f"{', '.join(self.labels)} or 'inputs'") from None
+
+    def grouped_indices(self, by: str) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+        """Exact first-order and total indices of the groups of a grouping.
+
+        Returns
+        -------
+        factors : tuple of str
+            The groups in order of first appearance (as :func:`uqcat.uq.sobol_design`).
+        first, total : ndarray, shape (n_groups,)
+        """
+        lab = np.array(self.groups(by))
+        factors = tuple(dict.fromkeys(lab.tolist()))
+        own = self.a**2 + 2 * self.c**2
+        li, lj = (lab[self.pairs[:, 0]], lab[self.pairs[:, 1]]) if len(self.pairs) else ((), ())
+        first, total = np.empty(len(factors)), np.empty(len(factors))
+        for g, f in enumerate(factors):
+            base = own[lab == f].sum()
+            in_i, in_j = np.asarray(li) == f, np.asarray(lj) == f
+            first[g] = base + np.sum(self.b[in_i & in_j] ** 2)
+            total[g] = base + np.sum(self.b[in_i | in_j] ** 2)
+        v = self.variance()
+        return factors, first / v, total / v
+
+    def first_order(self) -> np.ndarray:
+        return self.grouped_indices("inputs")[1]
+
+    def total_order(self) -> np.ndarray:
+        return self.grouped_indices("inputs")[2]
+
+    def perturbed(self, *, rel_sigma: float = 0.2, interaction_scale: float = 0.7,
+                  rng: Any = 0) -> GroupedQuadratic:
+        """A correlated cheaper stand-in: every linear and quadratic coefficient scaled by
+        ``1 + rel_sigma * N(0, 1)``, every interaction by ``interaction_scale``."""
+        gen = np.random.default_rng(rng)
+        return GroupedQuadratic(
+            a=self.a * (1 + rel_sigma * gen.standard_normal(self.a.size)),
+            c=self.c * (1 + rel_sigma * gen.standard_normal(self.c.size)),
+            pairs=self.pairs, b=self.b * interaction_scale, labels=self.labels,
+            unit_inputs=self.unit_inputs)
+
+    @classmethod
+    def layered(cls, n_blocks: int = 11, n_positions: int = 9, n_kinds: int = 2, *,
+                kind_scale: tuple[float, ...] = (1.0, 0.35), boundary_scale: float = 0.8,
+                boundary_quadratic: float = 0.4, pair_scale: float = 0.45,
+                neighbour_scale: float = 0.25, block_scale: float = 0.3,
+                window: tuple[int, int] | None = None,
+                unit_inputs: bool = False) -> GroupedQuadratic:
+        """A row of repeated blocks with the structure of a multi-span layout.
+
+        Inputs, in this order: ``kind k`` at ``position p`` of ``block s`` for every kind,
+        block and position (``n_kinds * n_blocks * n_positions``), then ``n_blocks - 1``
+        boundary inputs (boundary ``s`` ends block ``s``). With the defaults, 11 blocks of 9
+        positions and 2 kinds: 198 + 10 = 208 inputs.
+
+        * Linear terms: ``kind_scale[k]`` (``boundary_scale`` for boundaries) times a weight
+          along the row, 1 in the ``window`` of blocks (default the central half, as a
+          measurement window) and ``0.3`` outside, times ``1 + 0.5 sin(pi p / (n_positions +
+          1))`` across the positions.
+        * Quadratic terms: ``boundary_quadratic`` times the boundary's linear weight.
+        * Interactions: the kinds at one position (``pair_scale``, inside a block and a
+          position group, across the kind groups); neighbouring positions of kind 0 in a
+          block (``neighbour_scale``, across position groups); kind 0 at one position of
+          neighbouring blocks (``block_scale``, across block groups); a boundary with the
+          last position of the block it ends and the first of the next
+          (``neighbour_scale``, across block, kind and position groups).
+
+        Groupings: ``"kind"`` (``kind=k``, ``boundary``), ``"position"`` (``position=p``,
+        boundaries in one group ``boundary``), ``"block"`` (``block=s``, a boundary with the
+        block it ends).
+        """
+        if n_blocks < 2 or n_positions < 2 or n_kinds < 1 or len(kind_scale) < n_kinds:
+            raise ValueError("need n_blocks >= 2, n_positions >= 2 and a scale per kind")
+        lo, hi = window if window is not None else ((n_blocks - n_blocks // 2) // 2,
+                                                    (n_blocks - n_blocks // 2) // 2
+                                                    + n_blocks // 2)
+        along = np.where((np.arange(n_blocks) >= lo) & (np.arange(n_blocks) < hi), 1.0, 0.3)
+        across = 1 + 0.5 * np.sin(np.pi * np.arange(1, n_positions + 1) / (n_positions + 1))
+        a, c, kind, pos, block = [], [], [], [], []
+        index = {}
+        for k in range(n_kinds):
+            for s in range(n_blocks):
+                for p in range(n_positions):
+                    index[(k, s, p)] = len(a)
+                    a.append(kind_scale[k] * along[s] * across[p])
+                    c.append(0.0)
+                    kind.append(f"kind={k + 1}")
+                    pos.append(f"position={p + 1}")
+                    block.append(f"block={s + 1}")
+        first_boundary = len(a)
+        for s in range(n_blocks - 1):
+            w = boundary_scale * max(along[s], along[s + 1])
+            a.append(w)
+            c.append(boundary_quadratic * w)
+            kind.append("boundary")
+            pos.append("boundary")
+            block.append(f"block={s + 1}")
+        pairs, b = [], []
+        for s in range(n_blocks):
+            for p in range(n_positions):
+                for k in range(1, n_kinds):
+                    pairs.append((index[(0, s, p)], index[(k, s, p)]))
+                    b.append(pair_scale * along[s])
+                if p + 1 < n_positions:
+                    pairs.append((index[(0, s, p)], index[(0, s, p + 1)]))
+                    b.append(neighbour_scale * along[s])
+        for s in range(n_blocks - 1):
+            for p in range(n_positions):
+                pairs.append((index[(0, s, p)], index[(0, s + 1, p)]))
+                b.append(block_scale * max(along[s], along[s + 1]))
+        for s in range(n_blocks - 1):
+            j = first_boundary + s
+            for other in (index[(0, s, n_positions - 1)], index[(0, s + 1, 0)]):
+                pairs.append((j, other))
+                b.append(neighbour_scale * max(along[s], along[s + 1]))
+        return cls(a=np.array(a), c=np.array(c), pairs=np.array(pairs, int), b=np.array(b),
+                   labels={"kind": tuple(kind), "position": tuple(pos), "block": tuple(block)},
+                   unit_inputs=unit_inputs)
 
 
 #: Analytic model kinds by name (as a study file names them).
