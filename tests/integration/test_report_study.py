@@ -202,7 +202,7 @@ def test_analytic_reports_render(tmp_path, study):
     n = check_page(out)
     names = {f.stem for f in (out / "figures").glob("*.png")}
     if study == "ishigami-sobol":
-        assert "sobol-p000-y-inputs" in names
+        assert "sobol-p000-y" in names
     else:
         assert {"bootstrap-p000", "msets-p000", "convergence-p000-y"} <= names
     assert n == len(names)

@@ -8,7 +8,8 @@ for uncertainties introduced during catenary installation"): provenance; PDFs of
 with the nominal value (Figs. 11-14); coverage intervals across points (Figs. 15-16); the
 statistics table (Table 4); the first trials against all (Table 5); trial sizing from the
 study's own data (Eq. 8 table, bootstrap, M-sets; Tables 1-2, Figs. 9-10) and convergence;
-pre-sag sweeps (Figs. 17-19); Sobol' indices.
+pre-sag sweeps (Figs. 17-19); Sobol' indices (``report/sobol.py``: bars per grouping, the
+indices by span along the track, a sentence per output).
 """
 
 from __future__ import annotations
@@ -237,7 +238,7 @@ def build_report(out: str | Path, summary: Mapping[str, Any] | None = None, *,
     # PDFs (Figs. 11-14) -----------------------------------------------------------------
     body.append("<h2>Probability density functions (Figs. 11-14)</h2>")
     for p in points:
-        key = next(k for k in run.ledgers if k[0] == p["index"] and k[1] not in ("msets", "mflo"))
+        key = next(k for k in run.ledgers if k[0] == p["index"] and _main_part(k[1]))
         data = run.ledgers[key]
         sample = data.Y
         if key[1].startswith("sobol-"):
@@ -250,6 +251,11 @@ def build_report(out: str | Path, summary: Mapping[str, Any] | None = None, *,
         for n in ([target] if many else names):
             y = sample[:, list(data.output_names).index(n)]
             nom = (p.get("nominal") or {}).get(n)
+            fin = y[np.isfinite(y)]
+            if fin.size and np.ptp(fin) == 0:  # t_cl = 0 in every trial, say: no histogram
+                body.append(f"<p>{html.escape(F.label(n))} is {_fmt(float(fin[0]))} in every "
+                            f"one of the {fin.size} trials.</p>")
+                continue
             body.append(figs.add(F.pdf_figure(y, n, nominal=nom,
                                               coverage=p["outputs"][n]["coverage"][level],
                                               bins=bins, title=f"{F.label(n)}: {p['label']}"),
@@ -281,20 +287,10 @@ def build_report(out: str | Path, summary: Mapping[str, Any] | None = None, *,
                              "Spectra of the 20 Hz filtered contact force"))
 
     # Sobol' -----------------------------------------------------------------------------
-    if any("sobol_by" in p["outputs"][names[0]] for p in points):
-        body.append("<h2>Sobol' indices</h2>")
-        for p in points:
-            for n in names:
-                o = p["outputs"][n]
-                for grouping, block in (o.get("sobol_by") or {}).items():
-                    rows = [[f, block["first"][f], block["first_conf"][f], block["total"][f],
-                             block["total_conf"][f]] for f in block["first"]]
-                    body.append(f"<h3>{html.escape(F.label(n))} — groups: "
-                                f"{html.escape(grouping)} — {html.escape(p['label'])}</h3>")
-                    body.append(_table(["factor", "first", "± conf", "total", "± conf"], rows))
-                    body.append(figs.add(F.sobol_figure(n, block, grouping),
-                                         f"sobol-p{p['index']:03d}-{n}-{grouping}",
-                                         f"Sobol' indices of {n} ({grouping})"))
+    if any(p["outputs"][n].get("sobol_by") for p in points for n in names):
+        from .sobol import section
+
+        body.append(section(points, names, run.spectra, figs, _table))
     if any(p.get("pce") for p in points):
         body.append("<h2>Polynomial chaos surrogate</h2>")
         for p in points:
@@ -315,6 +311,11 @@ def build_report(out: str | Path, summary: Mapping[str, Any] | None = None, *,
     path = out_dir / "report.html"
     path.write_text(page, encoding="utf-8")
     return path
+
+
+def _main_part(part: str) -> bool:
+    """The ledger whose trials are the study's sample (not the cheap model's, not M-sets)."""
+    return part not in ("msets", "mflo") and not part.startswith("sobollo-")
 
 
 def _sobol_step(p: Mapping[str, Any], data: Any, st: Mapping[str, Any], part: str) -> int:
@@ -437,7 +438,7 @@ def _presag_html(points: Sequence[Mapping[str, Any]], run: Any, figs: _Figures, 
 
 
 def _ledger_mean(run: Any, index: int, name: str) -> float | None:
-    key = next((k for k in run.ledgers if k[0] == index and k[1] not in ("msets", "mflo")), None)
+    key = next((k for k in run.ledgers if k[0] == index and _main_part(k[1])), None)
     if key is None:
         return None
     d = run.ledgers[key]

@@ -42,9 +42,11 @@ def runs_per_point(study: Study) -> dict[str, int]:
             k = study.n_factors(None if grouping == "inputs" else grouping)
             step = 2 * k + 2 if a.second_order else k + 2
             out[f"sobol-{grouping}"] = int(a.samples) * step  # type: ignore[operator]
+            if a.multifidelity is not None:  # the cheap model on M >= N base samples
+                out[f"sobollo-{grouping}"] = int(a.multifidelity["samples"]) * step
     if a.msets is not None and a.msets["source"] == "fresh":
         out["msets"] = a.msets["sets"] * sum(a.msets["trials"])
-    if a.multifidelity is not None:
+    if a.multifidelity is not None and a.method == "monte_carlo":
         out["mflo"] = int(a.multifidelity["trials"])
     if study.is_catenary:
         out["nominal"] = 1
@@ -95,7 +97,9 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
         source = "measured with one run" if study.is_catenary else f"measured ({reps} runs)"
     weights = {}
     if study.analysis.multifidelity is not None:
-        weights["mflo"] = coarse_cost_ratio(study)
+        for part in runs_by_part:
+            if part == "mflo" or part.startswith("sobollo-"):
+                weights[part] = coarse_cost_ratio(study)
     return CostEstimate(runs=runs, runs_by_part=runs_by_part, seconds_per_run=per,
                         per_run_source=source, workers=workers,
                         upper_bound=study.analysis.method == "sequential", weights=weights)

@@ -27,6 +27,8 @@ ANALYSIS_METHODS = ("monte_carlo", "sequential", "sobol", "pce")
 DESIGN_RULES = ("random", "lhs", "sobol", "halton")
 NESTED_RULES = ("random", "sobol", "halton")  # the first N rows of M are the N-row design
 GROUPINGS = ("type", "dropper", "span")
+#: Cheap models a multifidelity Sobol' study may name (``[analysis.multifidelity] model``)
+LOW_FIDELITY_MODELS = ("coarse",)
 ERROR_TYPES = ("dropper_length", "dropper_spacing", "support_height")
 SUPPORT_MODES = ("common", "independent", "steady_arm_only")
 DISTRIBUTIONS = ("normal", "truncnormal", "uniform")
@@ -265,6 +267,8 @@ class Study:
             mf = self.analysis.multifidelity
             if mf is None:
                 raise ValueError("the study has no [analysis.multifidelity]")
+            if mf.get("model", "coarse") != "coarse":
+                raise ValueError(f"no low-fidelity model {mf['model']!r}")
             high = self.build_model(point)
             cat = high.catenary
             if mf["element_length_m"] is not None:
@@ -684,20 +688,27 @@ def _parse_analysis(root: Section, kind: str, outputs: tuple[str, ...],
         kw["batch"] = sec.integer("batch", 50, minimum=1)
         kw["max_trials"] = sec.integer("max_trials", 100_000, minimum=kw["pilot"])
     if "multifidelity" in sec.data:
-        if method != "monte_carlo" or kind != "catenary":
-            raise sec.error("multifidelity", "applies to monte_carlo analyses of a catenary "
-                                             f"only (method is {method!r}, model {kind!r})")
-        if kw["rule"] not in NESTED_RULES:
+        if method not in ("monte_carlo", "sobol") or kind != "catenary":
+            raise sec.error("multifidelity", "applies to monte_carlo and sobol analyses of a "
+                                             f"catenary only (method is {method!r}, model "
+                                             f"{kind!r})")
+        if method == "monte_carlo" and kw["rule"] not in NESTED_RULES:
             raise sec.error("multifidelity", "needs a design whose first N rows are the N-trial "
                                              f"design: rule = one of {', '.join(NESTED_RULES)} "
                                              f"(rule is {kw['rule']!r})")
+        if method == "sobol" and kw["second_order"]:
+            raise sec.error("multifidelity", "the multifidelity Sobol' estimator gives first-"
+                                             "order and total indices only: second_order = false")
         t = sec.table("multifidelity")
+        size = "trials" if method == "monte_carlo" else "samples"  # cheap trials / base samples
         mf = {
-            "trials": t.integer("trials", minimum=kw["trials"]),
+            size: t.integer(size, minimum=kw[size]),
             "element_length_m": (t.number("element_length_m", positive=True)
                                  if "element_length_m" in t.data else None),
             "dt_s": t.number("dt_s", positive=True) if "dt_s" in t.data else None,
         }
+        if method == "sobol":  # the cheap model is a choice (today the coarse discretisation)
+            mf["model"] = t.string("model", "coarse", choices=LOW_FIDELITY_MODELS)
         t.used.update(("element_length_m", "dt_s"))
         t.finish()  # a misspelt key first: it explains a missing one
         if mf["element_length_m"] is None and mf["dt_s"] is None:
@@ -871,9 +882,10 @@ def with_trials(study: Study, n: int) -> Study:
     a = study.analysis
     if n < 2:
         raise StudyError(f"--trials: must be at least 2, got {n}")
-    if a.multifidelity is not None and n > a.multifidelity["trials"]:
-        raise StudyError(f"--trials: {n} exceeds analysis.multifidelity.trials "
-                         f"({a.multifidelity['trials']}), the coarse trials")
+    size = "trials" if a.method == "monte_carlo" else "samples"
+    if a.multifidelity is not None and n > a.multifidelity[size]:
+        raise StudyError(f"--trials: {n} exceeds analysis.multifidelity.{size} "
+                         f"({a.multifidelity[size]}), the coarse {size}")
     if a.method in ("monte_carlo", "pce"):
         new = replace(a, trials=n)
     elif a.method == "sobol":

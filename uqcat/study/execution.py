@@ -69,15 +69,16 @@ def _design(study: Study, model: Any, part: str) -> tuple[np.ndarray, Any]:
     if part == "mflo":  # the coarse model on the first M rows of the same design stream
         return design(dist, int(a.multifidelity["trials"]), rule=a.rule,  # type: ignore[index]
                       rng=spawn(study.seed, "design")), None
-    if part.startswith("sobol-"):
-        grouping = part[len("sobol-"):]
+    if part.startswith(("sobol-", "sobollo-")):  # sobollo: the cheap model, M base samples
+        grouping = part.split("-", 1)[1]
+        n_base = a.samples if part.startswith("sobol-") else a.multifidelity["samples"]  # type: ignore[index]
         if grouping == "inputs":
             groups = None
         elif grouping == "table":
             groups = a.group_table
         else:
             groups = model.space.group_names(grouping)
-        return sobol_design(dist, int(a.samples), groups=groups,  # type: ignore[arg-type]
+        return sobol_design(dist, int(n_base), groups=groups,  # type: ignore[arg-type]
                             names=model.input_names, calc_second_order=a.second_order,
                             rng=spawn(study.seed, f"sobol/design/{grouping}"))
     if part == "msets":
@@ -131,6 +132,7 @@ def _spectra(study: Study, point: Point, model: Any, X: np.ndarray, n_trials: in
     the nominal catenary and the first ``n_trials`` trials, and the nominal outputs; the runs
     go to the study's backend (``execution``: workers, backend, scheduler)."""
     from ..runner import map_calls
+    from ..simulation import measurement_window
 
     cat = study.catenary_at(point)
     kw = {"speed_kmh": point.speed_kmh, "uplift_n": point.uplift_n,
@@ -149,6 +151,8 @@ def _spectra(study: Study, point: Point, model: Any, X: np.ndarray, n_trials: in
         "frequency_hz": freq.tolist(), "nominal": nominal["amplitude"].tolist(),
         "trials": trials,
         "span_pass_hz": point.speed_kmh / 3.6 / cat.layout.span_length,  # type: ignore[operator]
+        "span_length_m": cat.layout.span_length,
+        "window_m": list(measurement_window(cat)[:2]),
         "filter_hz": 20.0}}
 
 
@@ -224,7 +228,8 @@ def run_study(
             model = study.build_model(point)
             parts = [p for p in runs_per_point(study) if p not in ("nominal", "spectra")]
             for part in parts:
-                part_model = study.build_model(point, fidelity="low") if part == "mflo" else model
+                low = part == "mflo" or part.startswith("sobollo-")
+                part_model = study.build_model(point, fidelity="low") if low else model
                 path = ledger_path(out_dir, point.index, part)
                 led = _ledger(study, path, point, part, part_model)
                 if retry_failed and (n := led.forget_failed()):

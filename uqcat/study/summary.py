@@ -123,7 +123,8 @@ def summarize(out: str | os.PathLike[str]) -> dict[str, Any]:
         if "nominal" in entry:
             point["nominal"] = {k: entry["nominal"].get(k) for k in names}
             point["nominal_all"] = entry["nominal"]
-        main_part = next(p for p in parts if p not in ("msets", "mflo"))
+        main_part = next(p for p in parts if p not in ("msets", "mflo")
+                         and not p.startswith("sobollo-"))
         data = parts[main_part]
         onames = list(data.output_names)
         for d in parts.values():
@@ -177,27 +178,25 @@ def summarize(out: str | os.PathLike[str]) -> dict[str, Any]:
                                   "std_high": r.std_high}
             point["convergence"] = conv
         # Sobol'
-        for part, d in parts.items():
-            if not part.startswith("sobol-"):
+        for grouping in a.get("groups", []):  # in the study's order
+            part = f"sobol-{grouping}"
+            if part not in parts:
                 continue
-            res = _sobol_from_ledger(run, d, part, seed)
+            d = parts[part]
+            res, dropped = _sobol_from_ledger(run, d, parts.get(f"sobollo-{grouping}"), part,
+                                              seed)
             if res is None:
                 point.setdefault("sobol_failed", []).append(part)
                 continue
             for name in names:
-                j = res.output_names.index(name)
-                block = {
-                    "first": dict(zip(res.factors, res.S1[j].tolist(), strict=True)),
-                    "first_conf": dict(zip(res.factors, res.S1_conf[j].tolist(), strict=True)),
-                    "total": dict(zip(res.factors, res.ST[j].tolist(), strict=True)),
-                    "total_conf": dict(zip(res.factors, res.ST_conf[j].tolist(), strict=True)),
-                }
+                block = _sobol_block(res, res.output_names.index(name), dropped,
+                                     a.get("multifidelity"))
                 o = point["outputs"][name]
-                grouping = part[len("sobol-"):]
                 o.setdefault("sobol_by", {})[grouping] = block
                 merged = o.setdefault("sobol", {"first": {}, "first_conf": {}, "total": {},
                                                 "total_conf": {}, "n_base": res.n_base,
-                                                "n_evaluations": 0})
+                                                "n_evaluations": 0,
+                                                "estimator": res.estimator})
                 for key in ("first", "first_conf", "total", "total_conf"):
                     merged[key].update(block[key])
                 merged["n_evaluations"] += res.n_evaluations  # every grouping's runs
@@ -333,9 +332,49 @@ def _groups_of(names: Sequence[str], by: str) -> list[str]:
     return out
 
 
-def _sobol_from_ledger(run: RunData, data: Any, part: str, seed: int) -> Any:
+def _sobol_block(res: Any, j: int, dropped: Mapping[str, int],
+                 mf: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The indices of output ``j`` of a grouping, with the estimator that made them."""
+    def by(values: np.ndarray) -> dict[str, float]:
+        return dict(zip(res.factors, values[j].tolist(), strict=True))
+
+    block: dict[str, Any] = {
+        "estimator": res.estimator, "conf_level": res.conf_level,
+        "constant": bool(res.constant[j]) if res.constant else False,
+        "n_base": res.n_base, "n_evaluations": res.n_evaluations,
+        "first": by(res.S1), "first_conf": by(res.S1_conf),
+        "total": by(res.ST), "total_conf": by(res.ST_conf),
+        "n_base_dropped": dict(dropped),
+    }
+    if res.n_base_lo:
+        block.update({
+            "n_base_lo": res.n_base_lo, "n_evaluations_lo": res.n_evaluations_lo,
+            "rho": float(res.rho[j]),
+            "low_fidelity": {k: v for k, v in (mf or {}).items() if v is not None},
+            "first_hi": by(res.S1_hi), "first_hi_conf": by(res.S1_hi_conf),
+            "total_hi": by(res.ST_hi), "total_hi_conf": by(res.ST_hi_conf)})
+    return block
+
+
+def _complete(data: Any, n_rows: int, step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Outputs ``(n_base, step, n_outputs)`` in design order and which base samples have
+    every row finished and finite."""
+    Y = np.full((n_rows, len(data.output_names)), np.nan)
+    ok = np.zeros(n_rows, bool)
+    inside = data.indices < n_rows
+    Y[data.indices[inside]] = data.Y[inside]
+    ok[data.indices[inside]] = (data.status == "ok")[inside]
+    ok &= np.isfinite(Y).all(axis=1)
+    return Y.reshape(-1, step, Y.shape[1]), ok.reshape(-1, step).all(axis=1)
+
+
+def _sobol_from_ledger(run: RunData, data: Any, low: Any, part: str, seed: int
+                       ) -> tuple[Any, dict[str, int]]:
+    """The indices of one grouping: SALib's estimator, or the multifidelity one when the
+    cheap model's ledger (``sobollo-<grouping>``) is there. A base sample with a failed row
+    (in either model) is left out whole and counted; None when fewer than 3 remain."""
     from ..uq.sampling import spawn
-    from ..uq.sobol import SobolPlan, sobol_analyze
+    from ..uq.sobol import SobolPlan, sobol_analyze, sobol_analyze_mf
 
     a = run.study["analysis"]
     grouping = part[len("sobol-"):]
@@ -350,12 +389,25 @@ def _sobol_from_ledger(run: RunData, data: Any, part: str, seed: int) -> Any:
     factors = tuple(dict.fromkeys(groups)) if groups is not None else names
     plan = SobolPlan(input_names=names, n_base=int(a["samples"]),
                      calc_second_order=bool(a["second_order"]), groups=groups, factors=factors)
-    n_rows = plan.n_base * plan.step
-    if data.n_trials != n_rows or not (data.status == "ok").all():
-        return None
-    return sobol_analyze(plan, data.Y, conf_level=a["conf_level"], n_resamples=a["resamples"],
-                         rng=spawn(seed, f"sobol/analyze/{grouping}"),
-                         output_names=data.output_names)
+    rng = spawn(seed, f"sobol/analyze/{grouping}")
+    kw = dict(conf_level=a["conf_level"], n_resamples=a["resamples"], rng=rng,
+              output_names=data.output_names)
+    Yh, ok_h = _complete(data, plan.n_base * plan.step, plan.step)
+    if low is None:
+        if ok_h.sum() < 3:
+            return None, {}
+        res = sobol_analyze(plan, Yh[ok_h].reshape(-1, Yh.shape[2]), **kw)
+        return res, {"hi": int((~ok_h).sum())}
+    n_lo = int(a["multifidelity"]["samples"])
+    Yl, ok_l = _complete(low, n_lo * plan.step, plan.step)
+    pairs = ok_h & ok_l[:plan.n_base]
+    if pairs.sum() < 3:
+        return None, {}
+    extra = ok_l[plan.n_base:]
+    m = Yh.shape[2]
+    y_lo = np.concatenate([Yl[:plan.n_base][pairs], Yl[plan.n_base:][extra]])
+    res = sobol_analyze_mf(plan, Yh[pairs].reshape(-1, m), y_lo.reshape(-1, m), **kw)
+    return res, {"hi": int((~pairs).sum()), "lo": int((~ok_l).sum())}
 
 
 def _multifidelity(hi: Any, lo: Any, names: Sequence[str]) -> dict[str, Any]:

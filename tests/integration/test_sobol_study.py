@@ -1,0 +1,186 @@
+"""Catenary Sobol' studies: every combination of groupings through the study, its summary and
+its report, with cheap stand-ins for the catenary (same inputs, analytic outputs), and a
+reduced run of the real catenary with the multifidelity estimator."""
+
+from __future__ import annotations
+
+import itertools
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from uqcat.model import OUTPUTS
+from uqcat.study import definition, execution, load_study, run_study
+
+ROOT = Path(__file__).resolve().parents[2]
+CATENARY = (ROOT / "models" / "catenary" / "benchmark.toml").as_posix()
+PANTOGRAPH = (ROOT / "models" / "pantograph" / "benchmark.toml").as_posix()
+GROUPINGS = ("type", "dropper", "span")
+NAMES = ["nu", "t_cl_percent", "dz_max_mm", "f_max_n"]
+
+
+def study_text(groups: list[str], *, samples: int = 4, n_spans: int = 4, mf: str = "",
+               figures: bool = False, extra_model: str = "") -> str:
+    return f"""
+[study]
+name = "sobol-{'-'.join(groups)}"
+seed = 3
+[model]
+catenary = "{CATENARY}"
+pantograph = "{PANTOGRAPH}"
+n_spans = {n_spans}
+{extra_model}
+[operation]
+speed_kmh = 300
+uplift_n = 168.47
+[errors]
+dropper_length = 6.6e-3
+dropper_spacing = 0.02
+support_height = 0.02
+[analysis]
+method = "sobol"
+samples = {samples}
+groups = {json.dumps(groups)}
+resamples = 100
+{mf}
+[outputs]
+names = {json.dumps(NAMES)}
+[report]
+figures = {str(figures).lower()}
+spectra_trials = 0
+"""
+
+
+@dataclass(eq=False)
+class CheapCatenary:
+    """The inputs of a catenary model with analytic outputs: nu, dz and F from a weighted sum
+    of the errors by type and span, t_cl always 0 (as in the paper's runs)."""
+
+    model: Any
+    scale: float = 1.0
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return self.model.input_names
+
+    @property
+    def output_names(self) -> tuple[str, ...]:
+        return OUTPUTS
+
+    @property
+    def space(self) -> Any:
+        return self.model.space
+
+    @property
+    def distribution(self) -> Any:
+        return self.model.distribution
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        sp = self.model.space
+        w = np.where(np.array([k.startswith("dropper_length") for k in sp.kinds]), 150.0,
+                     np.where(np.array([k.startswith("dropper_spacing") for k in sp.kinds]),
+                              4.0, 10.0)) * (1 + (sp.span == 2))
+        lin = X @ w
+        Y = np.zeros((len(X), len(OUTPUTS)))
+        Y[:, OUTPUTS.index("nu")] = 0.2 + self.scale * lin + 50 * lin**2 * self.scale**2
+        Y[:, OUTPUTS.index("dz_max_mm")] = 60 + 100 * X[:, 0] * X[:, -1] + lin
+        Y[:, OUTPUTS.index("f_max_n")] = 250 + 20 * self.scale * lin
+        return Y  # t_cl_percent and the others: 0 in every trial
+
+
+def fake_spectra(study, point, model, X, n_trials, **execution_kw):
+    return {"nominal": {n: 0.0 for n in OUTPUTS},
+            "spectra": {"frequency_hz": [0.0, 1.0], "nominal": [0.0, 0.0], "trials": [],
+                        "span_pass_hz": 1.5, "span_length_m": 55.0, "window_m": [55.0, 165.0],
+                        "filter_hz": 20.0}}
+
+
+@pytest.fixture
+def cheap(monkeypatch):
+    real = definition.Study.build_model
+
+    def build(self, point, *, fidelity="high"):  # the low-fidelity one: a perturbed copy
+        return CheapCatenary(real(self, point), scale=1.0 if fidelity == "high" else 0.9)
+
+    monkeypatch.setattr(definition.Study, "build_model", build)
+    monkeypatch.setattr(execution, "_spectra", fake_spectra)
+
+
+COMBOS = [list(c) for r in (1, 2, 3) for c in itertools.combinations(GROUPINGS, r)]
+
+
+@pytest.mark.parametrize("groups", COMBOS, ids=["+".join(c) for c in COMBOS])
+def test_every_combination_of_groupings_summarises(tmp_path, cheap, groups):
+    path = tmp_path / "s.toml"
+    path.write_text(study_text(groups))
+    run = run_study(load_study(path), tmp_path / "out")
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    factors = {"type": {"dropper_length", "dropper_spacing", "support_height"},
+               "dropper": {f"dropper={d}" for d in range(1, 10)} | {"support"},
+               "span": {f"span={k}" for k in range(1, 5)}}
+    steps = {g: len(factors[g]) + 2 for g in GROUPINGS}
+    assert run.n_trials == s["n_trials"] == sum(4 * steps[g] for g in groups)
+    for name in NAMES:
+        o = s["points"][0]["outputs"][name]
+        assert list(o["sobol_by"]) == groups
+        for g in groups:
+            block = o["sobol_by"][g]
+            assert set(block["first"]) == set(block["total_conf"]) == factors[g]
+            assert block["estimator"].startswith("saltelli2010-jansen1999")
+            assert block["n_base"] == 4 and block["n_evaluations"] == 4 * steps[g]
+            assert block["constant"] is (name == "t_cl_percent")
+        merged = o["sobol"]
+        assert set(merged["first"]) == set().union(*(factors[g] for g in groups))
+        assert merged["n_evaluations"] == sum(4 * steps[g] for g in groups)
+    # an output constant over the trials: no indices (None), a sentence in the report
+    tcl = s["points"][0]["outputs"]["t_cl_percent"]["sobol_by"][groups[0]]
+    assert all(v is None for v in tcl["first"].values())
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "is 0 in every one of the" in html
+
+
+def test_multifidelity_study_with_every_grouping(tmp_path, cheap):
+    path = tmp_path / "s.toml"
+    mf = "[analysis.multifidelity]\nsamples = 16\nelement_length_m = 1.2\n"
+    path.write_text(study_text(list(GROUPINGS), mf=mf, figures=True))
+    study = load_study(path)
+    assert study.analysis.multifidelity == {"samples": 16, "element_length_m": 1.2,
+                                            "dt_s": None, "model": "coarse"}
+    from uqcat.study.cost import estimate_cost, runs_per_point
+
+    parts = runs_per_point(study)
+    assert parts["sobol-type"] == 4 * 5 and parts["sobollo-type"] == 16 * 5
+    assert parts["sobollo-dropper"] == 16 * 12 and parts["sobollo-span"] == 16 * 6
+    est = estimate_cost(study)
+    assert 0 < est.weights["sobollo-span"] < 1
+    run_study(study, tmp_path / "out")
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    o = s["points"][0]["outputs"]["nu"]
+    for g in GROUPINGS:
+        b = o["sobol_by"][g]
+        assert b["estimator"].startswith("multifidelity control variate")
+        assert (b["n_base"], b["n_base_lo"]) == (4, 16)
+        assert b["low_fidelity"] == {"samples": 16, "element_length_m": 1.2, "model": "coarse"}
+        assert 0.9 < b["rho"] <= 1.0
+        assert set(b["first_hi"]) == set(b["first"])
+    # the cheap model's runs are in their own ledgers, on the same design rows
+    from uqcat.store import read_ledger
+
+    hi = read_ledger(tmp_path / "out" / "ledger-p000-sobol-span.sqlite")
+    lo = read_ledger(tmp_path / "out" / "ledger-p000-sobollo-span.sqlite")
+    assert np.array_equal(lo.X[: hi.n_trials], hi.X)
+    figures = {f.stem for f in (tmp_path / "out" / "figures").glob("*.png")}
+    assert {"sobol-p000-nu", "sobol-span-p000-nu"} <= figures
+    assert not any(f.startswith("pdf-p000-t_cl") for f in figures)
+
+
+def test_a_second_order_multifidelity_study_is_refused(tmp_path):
+    path = tmp_path / "s.toml"
+    mf = "second_order = true\n[analysis.multifidelity]\nsamples = 16\ndt_s = 0.002\n"
+    path.write_text(study_text(["type"], mf=mf))
+    with pytest.raises(definition.StudyError, match="second_order"):
+        load_study(path)
