@@ -12,6 +12,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from test_report_study import check_page, chromium
 
 from uqcat.model import OUTPUTS
 from uqcat.study import definition, execution, load_study, run_study
@@ -86,7 +87,7 @@ class CheapCatenary:
                               4.0, 10.0)) * (1 + (sp.span == 2))
         lin = X @ w
         Y = np.zeros((len(X), len(OUTPUTS)))
-        Y[:, OUTPUTS.index("nu")] = 0.2 + self.scale * lin + 50 * lin**2 * self.scale**2
+        Y[:, OUTPUTS.index("nu")] = 0.2 + self.scale * lin + 0.1 * lin**2 * self.scale**2
         Y[:, OUTPUTS.index("dz_max_mm")] = 60 + 100 * X[:, 0] * X[:, -1] + lin
         Y[:, OUTPUTS.index("f_max_n")] = 250 + 20 * self.scale * lin
         return Y  # t_cl_percent and the others: 0 in every trial
@@ -145,16 +146,16 @@ def test_every_combination_of_groupings_summarises(tmp_path, cheap, groups):
 
 def test_multifidelity_study_with_every_grouping(tmp_path, cheap):
     path = tmp_path / "s.toml"
-    mf = "[analysis.multifidelity]\nsamples = 16\nelement_length_m = 1.2\n"
-    path.write_text(study_text(list(GROUPINGS), mf=mf, figures=True))
+    mf = "[analysis.multifidelity]\nsamples = 64\nelement_length_m = 1.2\n"
+    path.write_text(study_text(list(GROUPINGS), samples=16, mf=mf, figures=True))
     study = load_study(path)
-    assert study.analysis.multifidelity == {"samples": 16, "element_length_m": 1.2,
+    assert study.analysis.multifidelity == {"samples": 64, "element_length_m": 1.2,
                                             "dt_s": None, "model": "coarse"}
     from uqcat.study.cost import estimate_cost, runs_per_point
 
     parts = runs_per_point(study)
-    assert parts["sobol-type"] == 4 * 5 and parts["sobollo-type"] == 16 * 5
-    assert parts["sobollo-dropper"] == 16 * 12 and parts["sobollo-span"] == 16 * 6
+    assert parts["sobol-type"] == 16 * 5 and parts["sobollo-type"] == 64 * 5
+    assert parts["sobollo-dropper"] == 64 * 12 and parts["sobollo-span"] == 64 * 6
     est = estimate_cost(study)
     assert 0 < est.weights["sobollo-span"] < 1
     run_study(study, tmp_path / "out")
@@ -163,8 +164,8 @@ def test_multifidelity_study_with_every_grouping(tmp_path, cheap):
     for g in GROUPINGS:
         b = o["sobol_by"][g]
         assert b["estimator"].startswith("multifidelity control variate")
-        assert (b["n_base"], b["n_base_lo"]) == (4, 16)
-        assert b["low_fidelity"] == {"samples": 16, "element_length_m": 1.2, "model": "coarse"}
+        assert (b["n_base"], b["n_base_lo"]) == (16, 64)
+        assert b["low_fidelity"] == {"samples": 64, "element_length_m": 1.2, "model": "coarse"}
         assert 0.9 < b["rho"] <= 1.0
         assert set(b["first_hi"]) == set(b["first"])
     # the cheap model's runs are in their own ledgers, on the same design rows
@@ -176,6 +177,13 @@ def test_multifidelity_study_with_every_grouping(tmp_path, cheap):
     figures = {f.stem for f in (tmp_path / "out" / "figures").glob("*.png")}
     assert {"sobol-p000-nu", "sobol-span-p000-nu"} <= figures
     assert not any(f.startswith("pdf-p000-t_cl") for f in figures)
+    # headless Chromium: every figure decodes, the page raises no error
+    assert check_page(tmp_path / "out") == len(figures)
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "measurement window carry" in html and "dominate" in html
+    assert "no variance to share out" in html
+    if chromium() is None:
+        pytest.skip("rendered without Chromium (apt-get install chromium)")
 
 
 def test_a_second_order_multifidelity_study_is_refused(tmp_path):
@@ -184,3 +192,48 @@ def test_a_second_order_multifidelity_study_is_refused(tmp_path):
     path.write_text(study_text(["type"], mf=mf))
     with pytest.raises(definition.StudyError, match="second_order"):
         load_study(path)
+
+
+def test_reduced_catenary_sobol_study(tmp_path):
+    """The real catenary, reduced: 3 spans on a coarse mesh, 2 base samples, groups by type
+    and by span (20 exact runs); and the coarser model a multifidelity study would run."""
+    path = tmp_path / "s.toml"
+    path.write_text(study_text(["type", "span"], samples=2, n_spans=3, figures=True,
+                               extra_model="element_length_m = 1.2\ndt_s = 0.002"))
+    out = tmp_path / "out"
+    run = run_study(load_study(path), out, workers=2)
+    assert run.n_failed == 0 and run.n_trials == 2 * 5 * 2
+    s = json.loads((out / "summary.json").read_text())
+    p = s["points"][0]
+    assert set(p["nominal"]) == set(NAMES)
+    for name in NAMES:
+        o = p["outputs"][name]
+        assert list(o["sobol_by"]) == ["type", "span"]
+        for g, factors in (("type", {"dropper_length", "dropper_spacing", "support_height"}),
+                           ("span", {"span=1", "span=2", "span=3"})):
+            b = o["sobol_by"][g]
+            assert set(b["first"]) == set(b["total"]) == set(b["total_conf"]) == factors
+            assert b["n_base"] == 2 and b["estimator"].startswith("saltelli2010-jansen1999")
+            assert b["constant"] is (o["std"] == 0)
+            if not b["constant"]:
+                assert all(v is not None for v in b["first"].values())
+        assert set(o["sobol"]["first"]) == {"dropper_length", "dropper_spacing",
+                                            "support_height", "span=1", "span=2", "span=3"}
+    side = json.loads((out / "spectra-p000.json").read_text())
+    assert side["span_length_m"] == 55.0 and side["window_m"] == [55.0, 110.0]
+    figures = {f.stem for f in (out / "figures").glob("*.png")}
+    assert {"sobol-p000-nu", "sobol-span-p000-nu"} <= figures
+    assert check_page(out) == len(figures)
+
+
+def test_the_low_fidelity_model_of_a_sobol_study_is_the_coarse_catenary(tmp_path):
+    path = tmp_path / "s.toml"
+    mf = "[analysis.multifidelity]\nsamples = 8\nelement_length_m = 2.4\ndt_s = 0.004\n"
+    path.write_text(study_text(["type"], samples=4, n_spans=3, mf=mf,
+                               extra_model="element_length_m = 1.2\ndt_s = 0.002"))
+    study = load_study(path)
+    hi = study.build_model(study.points[0])
+    lo = study.build_model(study.points[0], fidelity="low")
+    assert (hi.catenary.element_length, hi.dt) == (1.2, 0.002)
+    assert (lo.catenary.element_length, lo.dt) == (2.4, 0.004)
+    assert lo.input_names == hi.input_names

@@ -59,9 +59,12 @@ def bars_figure(name: str, by: Mapping[str, Mapping[str, Any]]) -> Any:
                       ha="right" if len(factors) > 3 else "center", fontsize=8)
         ax.axhline(0.0, color="k", lw=0.6)
         ax.set_title(f"by {g}", fontsize=9)
+    limits = [_limits(by[g]) for g in groupings]  # one axis for every panel
+    axes[0, 0].set_ylim(min(lo for lo, _ in limits), max(hi for _, hi in limits))
     axes[0, 0].set_ylabel("Sobol' index")
     axes[0, 0].legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"Sobol' indices of {label(name)} ({_conf_text(by)})", fontsize=10)
+    fig.suptitle(f"Sobol' indices of {label(name)} ({_conf_text(by)}, cut at the frame)",
+                 fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -88,6 +91,7 @@ def track_figure(name: str, block: Mapping[str, Any], *, span_length_m: float | 
     for k in range(int(spans.max()) + 1 if spans.size else 0):
         ax.axvline(k * length, color="0.85", lw=0.6, zorder=0)
     ax.axhline(0.0, color="k", lw=0.6)
+    ax.set_ylim(*_limits(block))
     ax.set_xlim(0, (spans.max() if spans.size else 1) * length)
     ax.set_xlabel("position along the track [m] (grey: supports)" if span_length_m
                   else "span along the track")
@@ -97,6 +101,18 @@ def track_figure(name: str, block: Mapping[str, Any], *, span_length_m: float | 
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
     return fig
+
+
+def _limits(block: Mapping[str, Any]) -> tuple[float, float]:
+    """The axis of an index, ``[-0.1, 1.05]`` at the widest: an interval that reaches beyond
+    is cut at the frame (an index lies in [0, 1]; the estimate may stray a little)."""
+    vals = [_num(v) for key in ("first", "total") for v in block[key].values()]
+    tops = [_num(v) + _num(c) for key in ("first", "total")
+            for v, c in zip(block[key].values(), block[f"{key}_conf"].values(), strict=True)]
+    finite = [v for v in vals + tops if math.isfinite(v)]
+    hi = min(1.05, max([0.1, *finite]) * 1.1)
+    lo = max(-0.1, min([0.0, *(v for v in vals if math.isfinite(v))]) * 1.1)
+    return lo, hi
 
 
 def _conf_text(by: Mapping[str, Mapping[str, Any]]) -> str:
@@ -113,13 +129,21 @@ def sentence(name: str, by: Mapping[str, Mapping[str, Any]],
              window_m: Sequence[float] | None, span_length_m: float | None) -> str:
     """What dominates the variance of one output, in a sentence or two (plain text)."""
     parts = []
-    main = next((g for g in ("type", "inputs", "table") if g in by), None)
-    if main is not None:
-        block = by[main]
-        s1 = {f: _num(v) for f, v in block["first"].items()}
+    main = next((g for g in ("type", "inputs", "table") if g in by), next(iter(by)))
+    block = by[main]
+    s1 = {f: _num(v) for f, v in block["first"].items()}
+    c1 = {f: _num(v) for f, v in block["first_conf"].items()}
+    if s1 and all(math.isfinite(v) for v in s1.values()):
+        top = max(s1, key=s1.__getitem__)
+        others = [s1[f] + c1[f] for f in s1 if f != top]
+        if not (s1[top] - c1[top] > max(others, default=-math.inf)):
+            return (f"{label(name)}: the intervals overlap, too wide to say what dominates "
+                    f"(± {c1[top]:.2f} on the largest first-order index by {main}, "
+                    f"N = {block.get('n_base')} base samples).")
+    if main in ("type", "inputs", "table"):
         if all(math.isfinite(v) for v in s1.values()):
             top = max(s1, key=s1.__getitem__)
-            verb = "dominate" if s1[top] > 0.5 else "lead"
+            verb = "dominate" if s1[top] - c1[top] > 0.5 else "lead"
             what = f"the {top} errors" if main == "type" else top
             parts.append(f"{what} {verb} (first order {_pm(block, 'first', top)}, total "
                          f"{_pm(block, 'total', top)})")

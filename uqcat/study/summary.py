@@ -372,7 +372,8 @@ def _sobol_from_ledger(run: RunData, data: Any, low: Any, part: str, seed: int
                        ) -> tuple[Any, dict[str, int]]:
     """The indices of one grouping: SALib's estimator, or the multifidelity one when the
     cheap model's ledger (``sobollo-<grouping>``) is there. A base sample with a failed row
-    (in either model) is left out whole and counted; None when fewer than 3 remain."""
+    (in either model) is left out whole and counted; None when fewer than 2 remain (3 pairs
+    for the multifidelity weights)."""
     from ..uq.sampling import spawn
     from ..uq.sobol import SobolPlan, sobol_analyze, sobol_analyze_mf
 
@@ -394,7 +395,7 @@ def _sobol_from_ledger(run: RunData, data: Any, low: Any, part: str, seed: int
               output_names=data.output_names)
     Yh, ok_h = _complete(data, plan.n_base * plan.step, plan.step)
     if low is None:
-        if ok_h.sum() < 3:
+        if ok_h.sum() < 2:
             return None, {}
         res = sobol_analyze(plan, Yh[ok_h].reshape(-1, Yh.shape[2]), **kw)
         return res, {"hi": int((~ok_h).sum())}
