@@ -93,7 +93,12 @@ def test_paper_studies_carry_the_paper_settings():
     sobol = load_study(ROOT / "studies" / "sobol.toml")
     # by type: 3 groups; by dropper position: 9 droppers + the supports
     assert sobol.n_factors("type") == 3 and sobol.n_factors("dropper") == 10
-    assert estimate_cost(sobol).runs_by_part["sobol-type"] == 1024 * 5
+    assert sobol.n_factors("span") == 20 and sobol.n_inputs() == 379
+    # 8 exact and 32 coarse base samples per grouping; within 2 h on 2 workers
+    cost = estimate_cost(sobol)
+    assert cost.runs_by_part["sobol-type"] == 8 * 5
+    assert cost.runs_by_part["sobollo-span"] == 32 * 22
+    assert cost.seconds < 2 * 3600
     arm = load_study(ROOT / "studies" / "support-height-steady-arm.toml")
     assert arm.errors.support_mode == "steady_arm_only"
 
@@ -206,8 +211,8 @@ BROKEN = [
     ("bad-backend", "c", "[errors]", '[execution]\nbackend = "mpi"\n[errors]',
      "execution.backend: expected one of loky, dask, ray"),
     ("mf-on-analytic", "a", "trials = 20", "trials = 20\n[analysis.multifidelity]\n"
-     "trials = 40\ndt_s = 2e-3", "analysis.multifidelity: applies to monte_carlo analyses "
-     "of a catenary only"),
+     "trials = 40\ndt_s = 2e-3", "analysis.multifidelity: applies to monte_carlo and sobol "
+     "analyses of a catenary only"),
     ("mf-on-lhs", "c", "trials = 20", 'trials = 20\nrule = "lhs"\n[analysis.multifidelity]\n'
      "trials = 40\ndt_s = 2e-3", "analysis.multifidelity: needs a design whose first N rows"),
     ("mf-too-few", "c", "trials = 20", "trials = 20\n[analysis.multifidelity]\ntrials = 10\n"

@@ -131,7 +131,8 @@ def _coverage(repeated, kind):
 
 def test_intervals_cover_the_exact_grouped_indices(repeated):
     # 95 % intervals, 12 designs x (6 + 20 + 22) indices of the three groupings:
-    # measured 0.93 (single fidelity, N = 256) and 0.93 (multifidelity, N = 32, M = 256)
+    # measured 0.936 (single fidelity, N = 256) and 0.946 (multifidelity, N = 32, M = 256);
+    # over 40 designs (benchmarks/sobol_grouped.py) 0.949 and 0.939
     single = _coverage(repeated, "single")
     mf = _coverage(repeated, "mf")
     assert 0.90 <= single <= 0.99, single
@@ -147,7 +148,8 @@ def test_multifidelity_estimates_are_unbiased_and_reduce_the_variance(repeated):
         assert np.all(np.abs(mf.mean(axis=0) - d["exact"]) <= 4 * se + 0.005)
         ratios.append(mf.var(axis=0).sum() / hi.var(axis=0).sum())
     # correlation 0.976, 8x the cheap base samples: 1 - (1 - 1/8) 0.976^2 = 0.17 for a mean
-    # of the outputs; the index terms are less correlated (measured 0.15-0.25)
+    # of the outputs; the index terms are less correlated (measured 0.11, 0.19, 0.20 by kind,
+    # position, block)
     assert max(ratios) < 0.4, ratios
     # the bootstrap half-widths shrink with the variance
     for d in repeated.values():

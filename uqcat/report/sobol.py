@@ -41,7 +41,8 @@ def bars_figure(name: str, by: Mapping[str, Mapping[str, Any]]) -> Any:
     groupings = [g for g in _BAR_ORDER if g in by] + [
         g for g in by if g not in _BAR_ORDER and g != "span"]
     widths = [max(2.2, 0.42 * len(by[g]["first"]) + 1.0) for g in groupings]
-    fig, axes = plt.subplots(1, len(groupings), figsize=(min(11.0, sum(widths) + 0.6), 3.5),
+    fig, axes = plt.subplots(1, len(groupings),
+                             figsize=(min(11.0, max(4.8, sum(widths) + 0.6)), 3.7),
                              dpi=100, squeeze=False, gridspec_kw={"width_ratios": widths},
                              sharey=True)
     for ax, g in zip(axes[0], groupings, strict=True):
@@ -63,8 +64,8 @@ def bars_figure(name: str, by: Mapping[str, Mapping[str, Any]]) -> Any:
     axes[0, 0].set_ylim(min(lo for lo, _ in limits), max(hi for _, hi in limits))
     axes[0, 0].set_ylabel("Sobol' index")
     axes[0, 0].legend(fontsize=7, loc="upper right")
-    fig.suptitle(f"Sobol' indices of {label(name)} ({_conf_text(by)}, cut at the frame)",
-                 fontsize=10)
+    fig.suptitle(f"Sobol' indices of {label(name)}\n({_conf_text(by)}, cut at the frame)",
+                 fontsize=9)
     fig.tight_layout()
     return fig
 
