@@ -43,9 +43,14 @@ def runs_per_point(study: Study) -> dict[str, int]:
             k = study.n_factors(None if grouping == "inputs" else grouping)
             step = 2 * k + 2 if a.second_order else k + 2
             out[f"sobol-{grouping}"] = int(a.samples) * step  # type: ignore[operator]
+            if a.multifidelity is not None:  # the cheap model on M >= N base samples
+                from .multifidelity import sobol_partner
+
+                n_lo = sobol_partner(a.multifidelity)[1]["samples"]
+                out[f"sobollo-{grouping}"] = int(n_lo) * step
     if a.msets is not None and a.msets["source"] == "fresh":
         out["msets"] = a.msets["sets"] * sum(a.msets["trials"])
-    if a.multifidelity is not None:
+    if a.multifidelity is not None and a.method == "monte_carlo":
         from .multifidelity import runs
 
         out.update(runs(a.multifidelity, int(a.trials)))  # type: ignore[arg-type]
@@ -99,13 +104,19 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
         source = "measured with one run" if study.is_catenary else f"measured ({reps} runs)"
     weights = {}
     mf = study.analysis.multifidelity
-    if mf is not None:
+    sobol = study.analysis.method == "sobol"
+    if mf is not None and sobol:
+        for part in runs_by_part:
+            if part.startswith("sobollo-"):
+                weights[part] = low_cost_ratio(study, next(iter(mf["models"])))
+    elif mf is not None:
         from .multifidelity import part_name
 
         for name in mf["models"]:
             weights[part_name(name)] = low_cost_ratio(study, name)
     upper = study.analysis.method == "sequential" or (
-        mf is not None and any(m["trials"] is None for m in mf["models"].values()))
+        mf is not None and not sobol
+        and any(m["trials"] is None for m in mf["models"].values()))
     return CostEstimate(runs=runs, runs_by_part=runs_by_part, seconds_per_run=per,
                         per_run_source=source, workers=workers, upper_bound=upper,
                         weights=weights)

@@ -711,6 +711,7 @@ def _parse_analysis(root: Section, kind: str, outputs: tuple[str, ...],
 
         kw["multifidelity"] = mfstudy.parse(
             sec, method=method, kind=kind, trials=kw.get("trials") or 0, rule=kw.get("rule", ""),
+            samples=kw.get("samples") or 0, second_order=kw.get("second_order", False),
             nested_rules=NESTED_RULES, outputs=outputs, model_params=model_params)
     post = method in ("monte_carlo", "sequential")
     for name in ("sizing", "bootstrap", "msets"):
@@ -966,7 +967,12 @@ def with_trials(study: Study, n: int) -> Study:
     if n < minimum:
         raise StudyError(f"--trials: must be at least {minimum} for a {a.method} analysis, "
                          f"got {n}")
-    if a.multifidelity is not None:
+    if a.multifidelity is not None and a.method == "sobol":
+        for name, spec in a.multifidelity["models"].items():
+            if n > spec["samples"]:
+                raise StudyError(f"--trials: {n} exceeds the {spec['samples']} base samples "
+                                 f"of the low-fidelity model {name!r}")
+    elif a.multifidelity is not None:
         for name, spec in a.multifidelity["models"].items():
             if spec["trials"] is not None and n > spec["trials"]:
                 raise StudyError(f"--trials: {n} exceeds the {spec['trials']} trials of the "

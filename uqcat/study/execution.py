@@ -259,15 +259,20 @@ def study_design(study: Study, model: Any, part: str) -> tuple[np.ndarray, Any]:
     if part in ("mc", "pce"):
         return design(dist, int(a.trials), rule=a.rule,  # type: ignore[arg-type]
                       rng=spawn(study.seed, "design")), None
-    if part.startswith("sobol-"):
-        grouping = part[len("sobol-"):]
+    if part.startswith(("sobol-", "sobollo-")):  # sobollo: the low-fidelity model
+        grouping = part.split("-", 1)[1]
+        n_base = a.samples
+        if part.startswith("sobollo-"):  # its own M >= N base samples, the first N shared
+            from .multifidelity import sobol_partner
+
+            n_base = sobol_partner(a.multifidelity)[1]["samples"]  # type: ignore[arg-type]
         if grouping == "inputs":
             groups = None
         elif grouping == "table":
             groups = a.group_table
         else:
             groups = model.space.group_names(grouping)
-        return sobol_design(dist, int(a.samples), groups=groups,  # type: ignore[arg-type]
+        return sobol_design(dist, int(n_base), groups=groups,  # type: ignore[arg-type]
                             names=model.input_names, calc_second_order=a.second_order,
                             rng=spawn(study.seed, f"sobol/design/{grouping}"))
     if part == "msets":
@@ -325,6 +330,7 @@ def _spectra(study: Study, point: Point, model: Any, X: np.ndarray, n_trials: in
     For the nominal catenary and the first ``n_trials`` trials, and the nominal outputs; the
     runs go to the study's backend (``execution``: workers, backend, scheduler).
     """
+    from ..model.simulation import measurement_window
     from ..uq.runner import map_calls
 
     cat = study.catenary_at(point)
@@ -344,6 +350,8 @@ def _spectra(study: Study, point: Point, model: Any, X: np.ndarray, n_trials: in
         "frequency_hz": freq.tolist(), "nominal": nominal["amplitude"].tolist(),
         "trials": trials,
         "span_pass_hz": point.speed_kmh / 3.6 / cat.layout.span_length,  # type: ignore[operator]
+        "span_length_m": cat.layout.span_length,
+        "window_m": list(measurement_window(cat)[:2]),
         "filter_hz": 20.0}}
 
 
@@ -443,13 +451,22 @@ def _run_locked(study: Study, out_dir: Path, run_trials: Callable[..., Any],
                 finally:
                     led.close()
 
-            mf = study.analysis.multifidelity is not None
+            mf = (study.analysis.multifidelity is not None
+                  and study.analysis.method == "monte_carlo")
             if mf:  # the pilot, the allocation, then the exact and low-fidelity trials
                 from .multifidelity import run_point
 
                 run_point(study, point, model, out_dir, run_part, say)
             for part in parts:
-                if not (mf and (part == "mc" or part.startswith("mflo-"))):
+                if mf and (part == "mc" or part.startswith("mflo-")):
+                    continue
+                if part.startswith("sobollo-"):  # the Sobol' study's low-fidelity partner
+                    from .multifidelity import sobol_partner
+
+                    low = study.build_model(point, fidelity=sobol_partner(
+                        study.analysis.multifidelity)[0])  # type: ignore[arg-type]
+                    run_part(part, low, None)
+                else:
                     run_part(part, model, None)
             if study.is_catenary:
                 main = ledger_path(out_dir, point.index, parts[0])

@@ -77,16 +77,21 @@ def build_low(study: Any, point: Any, name: str) -> Any:
 
 # --- parsing ---------------------------------------------------------------------------------
 def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
-          nested_rules: Sequence[str], outputs: Sequence[str], model_params: Mapping[str, Any]
-          ) -> dict[str, Any]:
+          nested_rules: Sequence[str], outputs: Sequence[str], model_params: Mapping[str, Any],
+          samples: int = 0, second_order: bool = False) -> dict[str, Any]:
     """``[analysis.multifidelity]`` of a study file (``sec`` the ``[analysis]`` section).
 
     The flat form of one coarse model (``trials``, ``element_length_m``, ``dt_s`` in the table
-    itself) is read as ``models.coarse``.
+    itself; ``samples`` instead of ``trials`` in a Sobol' study) is read as ``models.coarse``.
+    A Sobol' study (``method = "sobol"``, ``samples`` its exact base samples) takes exactly
+    one model, with its own base samples ``samples >= analysis.samples``.
     """
+    if method == "sobol":
+        return _parse_sobol(sec, kind=kind, samples=samples, second_order=second_order,
+                            model_params=model_params)
     if method != "monte_carlo":
-        raise sec.error("multifidelity", f"applies to monte_carlo analyses only (method is "
-                                         f"{method!r})")
+        raise sec.error("multifidelity", f"applies to monte_carlo and sobol analyses only "
+                                         f"(method is {method!r})")
     if rule not in nested_rules:
         raise sec.error("multifidelity", "needs a design whose first N rows are the N-trial "
                                          f"design: rule = one of {', '.join(nested_rules)} "
@@ -148,6 +153,63 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
             "models": models}
 
 
+def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
+                 model_params: Mapping[str, Any]) -> dict[str, Any]:
+    """``[analysis.multifidelity]`` of a Sobol' study: its one low-fidelity model."""
+    if second_order:
+        raise sec.error("multifidelity", "the multifidelity Sobol' estimator gives first-order "
+                                         "and total indices only: second_order = false")
+    t = sec.table("multifidelity")
+    catenary = kind == "catenary"
+    flat = any(k in t.data for k in ("samples", "element_length_m", "dt_s"))
+    if flat:
+        if not catenary:
+            raise sec.error("multifidelity", "the flat samples/element_length_m/dt_s describe "
+                                             f"a coarse catenary; a {kind!r} model takes "
+                                             "[analysis.multifidelity.models.<name>] tables")
+        if "models" in t.data:
+            raise t.error("models", "give either models or the flat samples/element_length_m/"
+                                    "dt_s of one coarse model, not both")
+        name, m = "coarse", t
+    else:
+        mt = t.table("models")
+        if len(mt.data) != 1:
+            raise t.error("models", "a Sobol' study takes exactly one low-fidelity model "
+                                    f"(got {len(mt.data)}: {', '.join(map(str, mt.data))})")
+        name = next(iter(mt.data))
+        if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum():
+            raise mt.error(name, "model names are letters, digits, '_' and '-'")
+        m = mt.table(name)
+        mt.used.add(name)
+    mk = m.string("kind", "coarse" if catenary else "analytic",
+                  choices=tuple(LOW_FIDELITY_KINDS)) if not flat else "coarse"
+    if LOW_FIDELITY_KINDS[mk][1] != catenary:
+        raise m.error("kind", f"{mk!r} does not apply to a {kind!r} model")
+    n_lo = m.integer("samples", minimum=samples)
+    if mk == "coarse":
+        spec: dict[str, Any] = {"kind": "coarse"}
+        for key in ("element_length_m", "dt_s"):
+            spec[key] = m.number(key, positive=True) if key in m.data else None
+            m.used.add(key)
+    else:
+        m.used.add("samples")
+        spec = _parse_analytic(m, 0, kind, model_params, skip=("samples",), finish=False)
+    m.finish()  # a misspelt key first: it explains a missing one
+    if not flat:
+        mt.finish()
+    t.finish()
+    if mk == "coarse":
+        _check_coarse(m, spec)
+    spec.pop("trials", None)
+    return {"estimator": "qian2018", "models": {name: {**spec, "samples": n_lo}}}
+
+
+def sobol_partner(cfg: Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+    """The one low-fidelity model of a multifidelity Sobol' study: its name and settings."""
+    ((name, spec),) = cfg["models"].items()
+    return name, dict(spec)
+
+
 def _names(t: Any, key: str, default: list[str], outputs: Sequence[str]) -> list[str]:
     v = t._get(key, default)
     if isinstance(v, str):
@@ -188,15 +250,17 @@ def _check_coarse(t: Any, spec: Mapping[str, Any]) -> None:
                                           "and/or dt_s")
 
 
-def _parse_analytic(t: Any, trials: int, kind: str, model_params: Mapping[str, Any]
-                    ) -> dict[str, Any]:
+def _parse_analytic(t: Any, trials: int, kind: str, model_params: Mapping[str, Any],
+                    skip: Sequence[str] = (), finish: bool = True) -> dict[str, Any]:
     from ..uq.analytic import make_analytic
 
-    out: dict[str, Any] = {"kind": "analytic", "trials": _trials(t, trials)}
+    out: dict[str, Any] = {"kind": "analytic"}
+    if "trials" not in skip and "samples" not in skip:
+        out["trials"] = _trials(t, trials)
     out["sleep_s"] = t.number("sleep_s", 0.0, non_negative=True)
     params: dict[str, Any] = {}
     for key in list(t.data):
-        if key in ("kind", "trials", "sleep_s"):
+        if key in ("kind", "trials", "sleep_s", *skip):
             continue
         v = t._get(key)
         ok = (isinstance(v, int | float) and not isinstance(v, bool)) or (
@@ -210,7 +274,8 @@ def _parse_analytic(t: Any, trials: int, kind: str, model_params: Mapping[str, A
     except (TypeError, ValueError) as exc:
         raise t.error(next(iter(params), "kind"), f"not a {kind!r} model: {exc}") from None
     out["params"] = params
-    t.finish()
+    if finish:
+        t.finish()
     return out
 
 
