@@ -23,7 +23,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -38,7 +37,21 @@ from uqcat.dynamics.system import LinearSystem
 
 @dataclass(frozen=True)
 class NewmarkCoefficients:
-    """Coefficients of Newmark's method in displacement form (Bathe's ``a0 ... a5``)."""
+    """Coefficients of Newmark's method in displacement form (Bathe's ``a0 ... a5``).
+
+    Attributes
+    ----------
+    dt : float
+        Time step [s].
+    beta, gamma : float
+        Newmark parameters [-].
+    a0, a1, a2 : float
+        ``1 / (beta dt^2)`` [1/s^2], ``gamma / (beta dt)`` [1/s] and ``1 / (beta dt)`` [1/s].
+    a3, a4 : float
+        ``1 / (2 beta) - 1`` and ``gamma / beta - 1`` [-].
+    a5 : float
+        ``dt / 2 (gamma / beta - 2)`` [s].
+    """
 
     dt: float
     beta: float
@@ -51,8 +64,27 @@ class NewmarkCoefficients:
     a5: float
 
 
-def newmark_coefficients(dt: float, *, beta: float = 0.25, gamma: float = 0.5):
-    """Newmark coefficients for the time step ``dt`` [s]."""
+def newmark_coefficients(
+    dt: float, *, beta: float = 0.25, gamma: float = 0.5
+) -> NewmarkCoefficients:
+    """Newmark coefficients for the time step ``dt``.
+
+    Parameters
+    ----------
+    dt : float
+        Time step [s], positive.
+    beta, gamma : float
+        Newmark parameters [-] (average acceleration by default).
+
+    Returns
+    -------
+    NewmarkCoefficients
+
+    Raises
+    ------
+    ValueError
+        If ``dt`` is not positive.
+    """
     if not dt > 0:
         raise ValueError(f"dt must be positive, got {dt!r}")
     return NewmarkCoefficients(
@@ -90,9 +122,13 @@ class CoupledModel:
     b_index, b_coef : ndarray, shape (n_d, 6)
         Dropper direction vectors in the permuted order (see ``contact.dropper_vectors``).
     dropper_k, dropper_n0 : ndarray, shape (n_d,)
-    sa_index : ndarray of int, shape (n_sa,); sa_mask : bool ndarray
-        Steady-arm dofs (fixed ones masked out).
+        Dropper axial stiffness [N/m] and static tension of the linear law [N] (negative
+        for a dropper slack in the static state).
+    sa_index : ndarray of int, shape (n_sa,); sa_mask : bool ndarray, shape (n_sa,)
+        Permuted vertical dof of each steady arm's contact-wire node (0 where that dof is
+        fixed) and which of them are free.
     contact_stiffness, uplift : float
+        Penalty stiffness of the contact ``k_h`` [N/m] and static uplift force ``F_up`` [N].
     coef : NewmarkCoefficients
     f_const : ndarray, shape (N,) or None
         Constant generalised force of the droppers already slack in the static state: their
@@ -128,6 +164,7 @@ class CoupledModel:
 
     @property
     def n_droppers(self) -> int:
+        """Number of droppers ``n_d``."""
         return len(self.dropper_k)
 
     @cached_property
@@ -141,20 +178,65 @@ class CoupledModel:
         return csr_arrays(self.H)
 
     def map_dofs(self, dofs: np.ndarray) -> np.ndarray:
-        """Catenary dof indices (``-1`` = fixed) to permuted indices (``-1`` kept)."""
+        """Catenary dof indices (``-1`` = fixed) to permuted indices (``-1`` kept).
+
+        Parameters
+        ----------
+        dofs : ndarray of int, any shape
+            Free-dof indices of the catenary in its own order, ``-1`` where fixed.
+
+        Returns
+        -------
+        ndarray of int, same shape
+        """
         dofs = np.asarray(dofs, dtype=np.int64)
         return np.where(dofs >= 0, self.inv[np.maximum(dofs, 0)], -1)
 
     def law(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(s, kappa, sigma)`` of the forces ``[contact, dropper_1, ..., dropper_nd]``."""
+        """``(s, kappa, sigma)`` of the forces ``[contact, dropper_1, ..., dropper_nd]``.
+
+        Each force is ``f_i = kappa_i max(0, sigma_i y_i)`` of its observation ``y_i``
+        (:meth:`observe`), and ``y = y_h - s (E^T u_f)`` for the displacement ``u_f`` that
+        the forces themselves cause: the penalty contact ``lambda = k_h max(0, penetration)``
+        and the slack-dropper correction ``p_j = max(0, -N_lin,j)``.
+
+        Returns
+        -------
+        s : ndarray, shape (1 + n_d,)
+            ``[1, k_1, ..., k_nd]``: 1 for the penetration [m], the dropper stiffness [N/m]
+            for the dropper forces.
+        kappa : ndarray, shape (1 + n_d,)
+            ``[k_h, 1, ..., 1]`` ([N/m], then [-]).
+        sigma : ndarray, shape (1 + n_d,)
+            ``[1, -1, ..., -1]``: contact acts on positive penetration, a correction on
+            negative (compressive) linear dropper force.
+        """
         nd = self.n_droppers
         s = np.concatenate([[1.0], self.dropper_k])
         kappa = np.concatenate([[self.contact_stiffness], np.ones(nd)])
         sigma = np.concatenate([[1.0], -np.ones(nd)])
         return s, kappa, sigma
 
-    def observe(self, u: np.ndarray, widx, w, gap) -> np.ndarray:
-        """Penetration [m] and dropper linear forces [N], shape (1 + n_d,), at state ``u``."""
+    def observe(self, u: np.ndarray, widx: np.ndarray, w: np.ndarray, gap: float
+                ) -> np.ndarray:
+        """Penetration [m] and dropper linear forces [N], shape (1 + n_d,), at state ``u``.
+
+        Parameters
+        ----------
+        u : ndarray, shape (N,)
+            Displacements in the permuted order [m].
+        widx : ndarray of int, shape (4,)
+            Permuted wire dofs under the pantograph (a step of :class:`ContactSchedule`).
+        w : ndarray, shape (4,)
+            Their Hermite weights (0 on fixed dofs).
+        gap : float
+            Static wire height minus reference height at the contact point [m].
+
+        Returns
+        -------
+        ndarray, shape (1 + n_d,)
+            ``[z3 - gap - w . u_wire, N0_j - k_j b_j . u]``.
+        """
         y = np.empty(1 + self.n_droppers)
         y[0] = u[self.i_head] - gap - w @ u[widx]
         y[1:] = self.dropper_n0 - self.dropper_k * np.einsum(
@@ -162,8 +244,24 @@ class CoupledModel:
         )
         return y
 
-    def add_forces(self, rhs: np.ndarray, f: np.ndarray, widx, w) -> None:
-        """Add the generalised forces of ``f = [lambda, p_1, ..., p_nd]`` to ``rhs`` in place."""
+    def add_forces(self, rhs: np.ndarray, f: np.ndarray, widx: np.ndarray, w: np.ndarray
+                   ) -> None:
+        """Add the generalised forces of ``f = [lambda, p_1, ..., p_nd]`` to ``rhs`` in place.
+
+        ``lambda w`` on the wire dofs and ``-lambda`` on the head (``z3``), ``p_j b_j`` for
+        every nonzero dropper force.
+
+        Parameters
+        ----------
+        rhs : ndarray, shape (N,)
+            Right-hand side [N], modified.
+        f : ndarray, shape (1 + n_d,)
+            Contact force and dropper corrections [N].
+        widx : ndarray of int, shape (4,)
+            Permuted wire dofs under the pantograph.
+        w : ndarray, shape (4,)
+            Their Hermite weights.
+        """
         lam = f[0]
         if lam != 0.0:
             for i, wk in zip(widx.tolist(), w.tolist(), strict=True):
@@ -174,13 +272,24 @@ class CoupledModel:
             np.add.at(rhs, self.b_index[act].ravel(), (f[1 + act, None] * self.b_coef[act]).ravel())
 
 
-def newmark_operators(M: sp.spmatrix, C: sp.spmatrix, K: sp.spmatrix,
-                      coef: Any) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
-    """The average-acceleration operators of ``M a + C v + K u = F``.
+def newmark_operators(M: sp.spmatrix, C: sp.spmatrix, K: sp.spmatrix, coef: NewmarkCoefficients
+                      ) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+    """The average-acceleration operators of ``M a + C v + K u = F`` (Eq. 3).
 
-    Returns ``K_eff = K + (2 / dt) C + (4 / dt^2) M`` (symmetrised) and the history operators
-    ``Hu = K_eff - 2 K`` and ``Hv = (4 / dt) M``, so that ``K_eff u_{n+1} = Hu u_n + Hv v_n +
-    F_{n+1} + F_n``.
+    Parameters
+    ----------
+    M, C, K : sparse matrix, shape (N, N)
+        Mass [kg], damping [N s/m] and stiffness [N/m].
+    coef : NewmarkCoefficients
+        Of the average acceleration rule (``a0 = 4 / dt^2``, ``a1 = 2 / dt``,
+        ``a2 = 4 / dt``).
+
+    Returns
+    -------
+    keff, Hu, Hv : csr_matrix, shape (N, N)
+        ``K_eff = K + (2 / dt) C + (4 / dt^2) M`` (symmetrised) and the history operators
+        ``Hu = K_eff - 2 K`` and ``Hv = (4 / dt) M``, so that ``K_eff u_{n+1} = Hu u_n +
+        Hv v_n + F_{n+1} + F_n``.
     """
     keff = (K + coef.a1 * C + coef.a0 * M).tocsr()
     keff = ((keff + keff.T) * 0.5).tocsr()
@@ -195,7 +304,34 @@ def build_coupled(
     uplift: float,
     contact_stiffness: float,
 ) -> CoupledModel:
-    """Assemble the permuted full system and factorise ``K_eff`` once (average acceleration)."""
+    """Assemble the permuted full system and factorise ``K_eff`` once (average acceleration).
+
+    The catenary keeps its own dof order or takes reverse Cuthill-McKee's, whichever has the
+    narrower band; the pantograph's three dofs follow. Damping is Rayleigh's,
+    ``C = alpha_r M + beta_r K`` on the catenary (section 3), the pantograph's own ``C``.
+
+    Parameters
+    ----------
+    system : LinearSystem
+        The catenary linearised about its static state.
+    pantograph : Pantograph
+        The lumped-mass pantograph.
+    dt : float
+        Time step [s].
+    uplift : float
+        Static uplift force ``F_up`` on ``z1`` [N].
+    contact_stiffness : float
+        Penalty stiffness ``k_h`` of the contact [N/m], positive.
+
+    Returns
+    -------
+    CoupledModel
+
+    Raises
+    ------
+    ValueError
+        If ``contact_stiffness`` or ``dt`` is not positive.
+    """
     if not contact_stiffness > 0:
         raise ValueError(f"contact_stiffness must be positive, got {contact_stiffness!r}")
     coef = newmark_coefficients(dt)
@@ -255,7 +391,22 @@ def build_coupled(
 
 def _slack_offset(N: int, b_index: np.ndarray, b_coef: np.ndarray, n0: np.ndarray
                   ) -> np.ndarray | None:
-    """The constant force of statically slack droppers (see ``CoupledModel.f_const``)."""
+    """The constant force of statically slack droppers (see ``CoupledModel.f_const``).
+
+    Parameters
+    ----------
+    N : int
+        Full dofs.
+    b_index, b_coef : ndarray, shape (n_d, 6)
+        Dropper direction vectors in the permuted order.
+    n0 : ndarray, shape (n_d,)
+        Static dropper tensions of the linear law [N].
+
+    Returns
+    -------
+    ndarray, shape (N,), or None
+        ``sum_j min(0, N0_j) b_j`` [N]; ``None`` if no ``N0_j`` is negative.
+    """
     slack = n0 < 0
     if not np.any(slack):
         return None
@@ -271,11 +422,16 @@ class ContactSchedule:
     Attributes
     ----------
     element : ndarray of int, shape (n_steps + 1,)
+        Contact-wire element under the pantograph.
     widx : ndarray of int, shape (n_steps + 1, 4)
-        Permuted wire dofs (fixed dofs replaced by 0, their weight is 0).
+        Permuted wire dofs ``[z_A, z_x,A, z_B, z_x,B]`` (fixed dofs replaced by 0, their
+        weight is 0).
     w : ndarray, shape (n_steps + 1, 4)
+        Hermite weights of those dofs (``[-]`` on heights, [m] on slopes).
     gap : ndarray, shape (n_steps + 1,)
         Static wire height minus reference height [m].
+    dofs : ndarray of int, shape (n_steps + 1, 4)
+        The permuted wire dofs with ``-1`` where fixed.
     """
 
     element: np.ndarray
@@ -286,7 +442,23 @@ class ContactSchedule:
 
 
 def contact_schedule(model: CoupledModel, x: np.ndarray) -> ContactSchedule:
-    """Locate the pantograph positions ``x`` (n_steps + 1,) [m] on the contact wire."""
+    """Locate the pantograph positions ``x`` on the contact wire.
+
+    Parameters
+    ----------
+    model : CoupledModel
+    x : ndarray, shape (n_steps + 1,)
+        Pantograph positions along the track [m].
+
+    Returns
+    -------
+    ContactSchedule
+
+    Raises
+    ------
+    ValueError
+        If a position lies outside the contact wire.
+    """
     pts = locate_contact(model.system, x)
     dofs = model.map_dofs(pts.dofs)
     return ContactSchedule(
@@ -298,8 +470,22 @@ def contact_schedule(model: CoupledModel, x: np.ndarray) -> ContactSchedule:
     )
 
 
-def contact_vector(model: CoupledModel, widx, w) -> np.ndarray:
-    """Dense direction (N,) of the contact force: ``w`` on the wire, ``-1`` on the head."""
+def contact_vector(model: CoupledModel, widx: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Dense direction (N,) of the contact force: ``w`` on the wire, ``-1`` on the head.
+
+    Parameters
+    ----------
+    model : CoupledModel
+    widx : ndarray of int, shape (4,)
+        Permuted wire dofs under the pantograph.
+    w : ndarray, shape (4,)
+        Their Hermite weights.
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        ``e_c``, so that ``lambda e_c`` is the generalised contact force [N] of ``lambda``.
+    """
     e = np.zeros(model.N)
     np.add.at(e, widx, w)
     e[model.i_head] = -1.0
@@ -307,7 +493,18 @@ def contact_vector(model: CoupledModel, widx, w) -> np.ndarray:
 
 
 def dropper_matrix(model: CoupledModel) -> np.ndarray:
-    """Dense dropper directions ``[b_1 ... b_nd]``, shape (N, n_d)."""
+    """Dense dropper directions ``[b_1 ... b_nd]``, shape (N, n_d).
+
+    Parameters
+    ----------
+    model : CoupledModel
+
+    Returns
+    -------
+    ndarray, shape (N, n_d)
+        Column ``j`` is ``b_j``: ``-dir_j`` on the messenger clamp, ``+dir_j`` on the
+        contact clamp [-].
+    """
     B = np.zeros((model.N, model.n_droppers))
     cols = np.repeat(np.arange(model.n_droppers), 6)
     np.add.at(B, (model.b_index.ravel(), cols), model.b_coef.ravel())
@@ -318,8 +515,16 @@ def dropper_matrix(model: CoupledModel) -> np.ndarray:
 class StaticStart:
     """Static state of the coupled system at the first position.
 
-    ``u`` (N,) in the permuted order, ``forces`` = ``[lambda, p_1 ... p_nd]``, ``active`` the
-    nonzero ones, ``n_iterations`` the active-set iterations.
+    Attributes
+    ----------
+    u : ndarray, shape (N,)
+        Displacements from the catenary's static state, in the permuted order [m].
+    forces : ndarray, shape (1 + n_d,)
+        ``[lambda, p_1 ... p_nd]`` [N].
+    active : ndarray of int
+        Indices of the nonzero entries of ``forces``.
+    n_iterations : int
+        Active-set iterations.
     """
 
     u: np.ndarray
@@ -328,7 +533,8 @@ class StaticStart:
     n_iterations: int
 
 
-def static_start(model: CoupledModel, widx, w, gap) -> StaticStart:
+def static_start(model: CoupledModel, widx: np.ndarray, w: np.ndarray, gap: float
+                 ) -> StaticStart:
     """Linear static equilibrium ``K u = F_up e_1 + lambda e_c + sum p_j b_j`` (Eq. 3, static).
 
     The pantograph stands under ``F_up`` at the first contact point; contact and slack
@@ -338,6 +544,20 @@ def static_start(model: CoupledModel, widx, w, gap) -> StaticStart:
     the droppers that the static contact force slackens, usually none): one
     back-substitution each, where the whole ``(1 + n_d)``-square compliance would take
     ``1 + n_d`` of them and a dense product.
+
+    Parameters
+    ----------
+    model : CoupledModel
+    widx : ndarray of int, shape (4,)
+        Permuted wire dofs under the pantograph at the first position.
+    w : ndarray, shape (4,)
+        Their Hermite weights.
+    gap : float
+        Static wire height minus reference height there [m].
+
+    Returns
+    -------
+    StaticStart
     """
     Kfac = BandedCholesky(((model.K + model.K.T) * 0.5).tocsr())
     F = np.zeros(model.N)
@@ -348,6 +568,7 @@ def static_start(model: CoupledModel, widx, w, gap) -> StaticStart:
     responses: dict[int, np.ndarray] = {}
 
     def direction(j: int) -> np.ndarray:
+        """Force direction ``j`` (N,): ``e_c`` for 0, ``b_j`` otherwise."""
         e = np.zeros(model.N)
         if j == 0:
             np.add.at(e, widx, w)
@@ -364,6 +585,7 @@ def static_start(model: CoupledModel, widx, w, gap) -> StaticStart:
         return y
 
     def columns(idx: np.ndarray) -> np.ndarray:
+        """Compliance columns ``E^T K^{-1} e_j``, shape (1 + n_d, len(idx))."""
         for j in idx.tolist():
             if j not in responses:
                 responses[j] = Kfac.solve(direction(j))
@@ -381,7 +603,29 @@ def static_start(model: CoupledModel, widx, w, gap) -> StaticStart:
 
 @dataclass
 class Trajectory:
-    """What an integrator records at each of ``n_steps + 1`` instants, plus its counters."""
+    """What an integrator records at each of ``n_steps + 1`` instants, plus its counters.
+
+    Attributes
+    ----------
+    contact_force : ndarray, shape (n_steps + 1,)
+        Contact force ``lambda`` [N].
+    pantograph_z : ndarray, shape (n_steps + 1, 3)
+        ``z1, z2, z3`` of the pantograph [m].
+    steady_arm_uplift : ndarray, shape (n_steps + 1, n_sa)
+        Vertical displacement of each steady arm's contact-wire node from the static state
+        [m] (0 where that dof is fixed).
+    dropper_slack : ndarray of int, shape (n_steps + 1,)
+        Droppers with a nonzero correction force (slack).
+    u_final : ndarray, shape (N,)
+        Displacements after the last step, permuted order [m].
+    n_iterations, n_solves, n_unconverged : int
+        Iterations of the force problem (full solves of the direct integration,
+        active-set iterations of the Online stage), solves with ``K_eff`` and steps whose
+        iteration did not converge (direct integration only).
+    offline_s, offline_bytes, n_responses, n_offline_solves : float, int, int, int
+        Offline stage time [s], memory [bytes], stored unit responses and the local
+        back-substitutions that made them (Offline/Online only).
+    """
 
     contact_force: np.ndarray
     pantograph_z: np.ndarray
@@ -398,6 +642,7 @@ class Trajectory:
 
     @classmethod
     def empty(cls, model: CoupledModel, n_steps: int) -> Trajectory:
+        """A zeroed record of ``n_steps + 1`` instants for ``model``."""
         return cls(
             contact_force=np.zeros(n_steps + 1),
             pantograph_z=np.zeros((n_steps + 1, 3)),
@@ -407,6 +652,7 @@ class Trajectory:
         )
 
     def record(self, model: CoupledModel, k: int, u: np.ndarray, f: np.ndarray) -> None:
+        """Store instant ``k`` from the state ``u`` (N,) [m] and forces ``f`` (1 + n_d,) [N]."""
         self.contact_force[k] = f[0]
         self.pantograph_z[k] = u[model.n :]
         self.steady_arm_uplift[k] = np.where(model.sa_mask, u[model.sa_index], 0.0)
