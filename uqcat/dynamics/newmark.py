@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
+from numpy.typing import ArrayLike
 
 from uqcat.dynamics.coupled import (
     ContactSchedule,
@@ -33,8 +34,16 @@ from uqcat.dynamics.coupled import (
 class NewmarkResult:
     """Trajectory of ``newmark_linear``.
 
-    ``t`` (n_steps + 1,) [s]; ``u``, ``v``, ``a`` (n_steps + 1, n); counters ``n_steps`` and
-    ``n_factorizations``.
+    Attributes
+    ----------
+    t : ndarray, shape (n_steps + 1,)
+        Instants ``k dt`` [s].
+    u, v, a : ndarray, shape (n_steps + 1, n)
+        Displacement [m], velocity [m/s] and acceleration [m/s^2] at each instant.
+    n_steps : int
+        Steps taken.
+    n_factorizations : int
+        Factorisations of the effective stiffness (one).
     """
 
     t: np.ndarray
@@ -46,9 +55,9 @@ class NewmarkResult:
 
 
 def newmark_linear(
-    M,
-    C,
-    K,
+    M: ArrayLike | sp.spmatrix,
+    C: ArrayLike | sp.spmatrix,
+    K: ArrayLike | sp.spmatrix,
     *,
     dt: float,
     n_steps: int,
@@ -58,7 +67,10 @@ def newmark_linear(
     beta: float = 0.25,
     gamma: float = 0.5,
 ) -> NewmarkResult:
-    """Integrate ``M u'' + C u' + K u = F`` with Newmark's method.
+    """Integrate ``M u'' + C u' + K u = F`` (Eq. 3, linear) with Newmark's method.
+
+    The effective stiffness ``K + a1 C + a0 M`` is factorised once; the initial
+    acceleration solves the equation of motion at ``t = 0``.
 
     Parameters
     ----------
@@ -122,6 +134,15 @@ def advance_state(model: CoupledModel, S: np.ndarray, u_new: np.ndarray) -> None
     """Replace ``S = [u; v]`` by the state at the next step given ``u_new`` (in place).
 
     Average acceleration: ``v' = (2 / dt) (u' - u) - v``.
+
+    Parameters
+    ----------
+    model : CoupledModel
+        Gives ``N`` and ``dt``.
+    S : ndarray, shape (2 N,)
+        Displacements [m] then velocities [m/s], modified.
+    u_new : ndarray, shape (N,)
+        Displacements at the next step [m].
     """
     N = model.N
     u, v = S[:N], S[N:]
@@ -146,7 +167,20 @@ def integrate_direct(
     and dropper forces, see :mod:`uqcat.dynamics.coupled`); then repeat
     ``u = K_eff^{-1} (r + E f)`` and ``f = law(y(u))`` (contact ``k_h max(0, penetration)``,
     dropper corrections ``max(0, -N_lin)``) until the largest change of ``f`` is below
-    ``rtol`` times the force scale ``max(F_up, max N0, 1 N)``.
+    ``rtol`` times the force scale ``max(F_up, max N0, 1 N)``. The forces recorded at a
+    step are those of its last solve.
+
+    Parameters
+    ----------
+    model : CoupledModel
+    schedule : ContactSchedule
+        Contact points of the ``n_steps + 1`` instants.
+    start : StaticStart
+        State and forces at the first instant.
+    rtol : float
+        Tolerance of the force iteration, relative to the force scale [-].
+    max_iter : int
+        Full solves allowed in one step.
 
     Returns
     -------
