@@ -1,7 +1,9 @@
-"""The Offline/Online method of Gregori et al., "Fast simulation of the pantograph-catenary
-dynamic interaction", Finite Elements in Analysis and Design 129 (2017), as used in section 3
-of "Stochastic Monte Carlo simulations of the pantograph-catenary dynamic interaction to
-allow for uncertainties introduced during catenary installation".
+"""The Offline/Online method: one factorised ``K_eff``, unit responses and superposition.
+
+The method is that of Gregori et al., "Fast simulation of the pantograph-catenary dynamic
+interaction", Finite Elements in Analysis and Design 129 (2017), as used in section 3 of
+"Stochastic Monte Carlo simulations of the pantograph-catenary dynamic interaction to allow
+for uncertainties introduced during catenary installation".
 
 All nonlinear forces stay on the right-hand side of Newmark's step, so the system matrix
 ``K_eff`` is constant and factorised once. By superposition the state after a step is
@@ -52,6 +54,15 @@ class ResponseBank:
 
     Column ``c`` holds ``vals[off[c] : off[c] + hi[c] - lo[c]]`` on dofs ``lo[c] : hi[c]``
     and is zero (below ``rtol`` of its peak) elsewhere.
+
+    Attributes
+    ----------
+    lo, hi : ndarray of int, shape (n_cols,)
+        First and one-past-last permuted dof of each column's window.
+    off : ndarray of int, shape (n_cols,)
+        Start of each column in ``vals``.
+    vals : ndarray, shape (sum(hi - lo),)
+        The windows' entries, column after column [m/N] (response to a unit load).
     """
 
     lo: np.ndarray
@@ -61,10 +72,24 @@ class ResponseBank:
 
     @property
     def nbytes(self) -> int:
+        """Memory of the four arrays [bytes]."""
         return self.vals.nbytes + self.lo.nbytes + self.hi.nbytes + self.off.nbytes
 
     def get(self, cols: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Entries ``K_eff^{-1}[rows, cols]`` (broadcast shapes); ``cols < 0`` gives 0."""
+        """Entries ``K_eff^{-1}[rows, cols]`` (broadcast shapes); ``cols < 0`` gives 0.
+
+        Parameters
+        ----------
+        cols : ndarray of int
+            Response columns (``-1`` for none).
+        rows : ndarray of int
+            Permuted dofs, broadcast against ``cols``.
+
+        Returns
+        -------
+        ndarray, the broadcast shape
+            The stored entries [m/N], 0 outside a column's window.
+        """
         cols, rows = np.broadcast_arrays(np.asarray(cols), np.asarray(rows))
         c = np.maximum(cols, 0)
         inside = (cols >= 0) & (rows >= self.lo[c]) & (rows < self.hi[c])
@@ -87,6 +112,22 @@ def compute_responses(
     ``1e-4 response_rtol`` of its peak, so the cost of a response is that of its window,
     not of the system. The stored windows equal full back-substitutions up to
     ``response_rtol`` of their peak (``tests/dynamics/test_offline_stage.py``).
+
+    Parameters
+    ----------
+    model : CoupledModel
+        Gives the factor of ``K_eff``.
+    loads : list of (ndarray of int, ndarray)
+        Per load, its permuted dofs and the load's values there (a unit load: one dof,
+        value 1 N).
+    response_rtol : float
+        Entries below this fraction of a response's peak are not stored [-] (0 keeps every
+        entry).
+
+    Returns
+    -------
+    ResponseBank
+        One column per load, in the order of ``loads``.
     """
     idx = [np.asarray(d, dtype=np.int64)[np.asarray(v) != 0] for d, v in loads]
     val = [np.asarray(v, dtype=float)[np.asarray(v) != 0] for _, v in loads]
@@ -111,7 +152,9 @@ class OfflineData:
     wire_cols : ndarray of int, shape (n_steps + 1, 4)
         Response column of each contact weight (-1 where the dof is fixed).
     head_col : int
+        Response column of the head ``z3``.
     dropper_cols : ndarray of int, shape (n_d,)
+        Response column of each dropper's force pair ``b_j``.
     compliance : ndarray, shape (n_steps + 1,)
         Contact-point compliance ``e_c . K_eff^{-1} e_c`` [m/N] at each step.
     dropper_dropper : ndarray, shape (n_d, n_d)
@@ -120,8 +163,9 @@ class OfflineData:
         ``K_eff^{-1}[wire dof, b_j]`` per visited element; ``element_slot`` maps a step to
         its row.
     element_slot : ndarray of int, shape (n_steps + 1,)
+        Row of ``contact_dropper`` at each step.
     seconds, nbytes : float, int
-        Offline time and memory.
+        Offline time [s] and memory [bytes].
     n_solves : int
         Local back-substitutions spent offline, one per stored response.
     """
@@ -142,7 +186,20 @@ class OfflineData:
 def offline_stage(
     model: CoupledModel, schedule: ContactSchedule, *, response_rtol: float = 1e-20
 ) -> OfflineData:
-    """Precompute unit responses and observation matrices for a pantograph path."""
+    """Precompute unit responses and observation matrices for a pantograph path.
+
+    Parameters
+    ----------
+    model : CoupledModel
+    schedule : ContactSchedule
+        The contact points of the run; only the wire dofs it visits get a response.
+    response_rtol : float
+        Storage threshold of a response, relative to its peak [-] (module docstring).
+
+    Returns
+    -------
+    OfflineData
+    """
     t0 = time.perf_counter()
     visited = schedule.dofs[schedule.dofs >= 0]
     wire_dofs = np.unique(visited)
@@ -201,6 +258,21 @@ def integrate_online(
     active-set solve and the superposition, without allocation. Equal to
     :func:`integrate_online_reference` to rounding.
 
+    Parameters
+    ----------
+    model : CoupledModel
+    schedule : ContactSchedule
+        Contact points of the ``n_steps + 1`` instants, the one ``offline`` was made for.
+    start : StaticStart
+        State and forces at the first instant.
+    offline : OfflineData
+
+    Returns
+    -------
+    Trajectory
+        With ``n_iterations`` the active-set iterations and ``n_solves`` the steps (one
+        back-substitution each), and the Offline counters.
+
     Raises
     ------
     RuntimeError
@@ -257,6 +329,16 @@ def integrate_online_reference(
 
     The plain version of :func:`integrate_online`, kept as the reference that the compiled
     loop is tested against (same formulas, numpy's summation order, LAPACK's ``dpbtrs``).
+
+    Parameters
+    ----------
+    model, schedule, start, offline
+        As for :func:`integrate_online`.
+
+    Returns
+    -------
+    Trajectory
+        As :func:`integrate_online`'s.
     """
     n_steps = len(schedule.gap) - 1
     traj = Trajectory.empty(model, n_steps)
