@@ -105,8 +105,10 @@ def _parents(n: np.ndarray, estimator: str) -> np.ndarray:
 
 
 def _moment_terms(P: np.ndarray, kind: str) -> tuple[np.ndarray, np.ndarray]:
-    """``A, B`` (each (K+1, K+1)) of ``G(n) = A / n + B / (n (n - 1))`` from paired rows
-    ``P`` (n_pairs, K+1).
+    """``A, B`` (each (K+1, K+1)) of ``G(n) = A / n + B / (n (n - 1))``.
+
+    From the paired rows ``P`` (n_pairs, K+1), for ``kind`` "mean" (``A`` the sample
+    covariance, ``B = 0``) or "variance" (the U-statistic terms of the module docstring).
     """
     n = P.shape[0]
     D = P - P.mean(axis=0)
@@ -144,6 +146,7 @@ def _solve(C: np.ndarray, c: np.ndarray) -> np.ndarray:
 
 
 def _as_models(ys: Sequence[np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
+    """The models' outputs as flat float arrays and their sizes ``n`` (checked)."""
     arrays = [np.asarray(y, dtype=float).ravel() for y in ys]
     if len(arrays) < 2:
         raise ValueError("give the high-fidelity outputs and at least one low-fidelity model's")
@@ -211,6 +214,7 @@ class MultifidelityResult(ResultMixin):
 
 
 def _rho(arrays: list[np.ndarray], n0: int) -> tuple[float, ...]:
+    """Correlation of each low-fidelity output with the high-fidelity one on ``n0`` pairs."""
     D = np.column_stack([a[:n0] for a in arrays])
     D = D - D.mean(axis=0)
     s = np.sqrt(np.einsum("ij,ij->j", D, D))
@@ -222,6 +226,7 @@ def _rho(arrays: list[np.ndarray], n0: int) -> tuple[float, ...]:
 
 @functools.lru_cache(maxsize=256)
 def _t(level: float, dof: int) -> float:
+    """Student's ``t`` quantile of a two-sided interval at ``level`` (``dof`` at least 1)."""
     from scipy import stats
 
     return float(stats.t.ppf(0.5 + level / 2.0, max(dof, 1)))
@@ -229,8 +234,9 @@ def _t(level: float, dof: int) -> float:
 
 def _linear_core(arrays: list[np.ndarray], estimator: str, kind: str
                  ) -> tuple[float, float, float, np.ndarray]:
-    """Estimate, its analytic variance, ``V_0(n_0)`` and the weights, for ``kind`` "mean"
-    or "variance" (arrays nested as in :func:`mf_estimate`).
+    """Estimate, its analytic variance, ``V_0(n_0)`` and the weights.
+
+    For ``kind`` "mean" or "variance", the arrays nested as in :func:`mf_estimate`.
     """
     n = np.array([a.size for a in arrays])
     n0 = int(n[0])
@@ -255,9 +261,11 @@ def _linear_core(arrays: list[np.ndarray], estimator: str, kind: str
 
 
 def _jackknife(arrays: list[np.ndarray], fn: Callable[[list[np.ndarray]], float]) -> float:
-    """Standard error of ``fn`` by the grouped delete-a-group jackknife: ``n_0`` groups, each
-    one paired row and an equal share of every block of further rows (groups are i.i.d., so
-    by the Efron-Stein inequality the variance estimate errs on the large side).
+    """Standard error of ``fn`` by the grouped delete-a-group jackknife.
+
+    ``n_0`` groups, each one paired row and an equal share of every block of further rows
+    (groups are i.i.d., so by the Efron-Stein inequality the variance estimate errs on the
+    large side).
     """
     n = np.array([a.size for a in arrays])
     n0 = int(n[0])
@@ -309,7 +317,8 @@ def mf_estimate(
     ------
     ValueError
         Fewer than 4 pairs, a low-fidelity model with fewer outputs than the pairs,
-        non-finite values, an unknown statistic or estimator.
+        non-finite values, an unknown statistic, estimator or error, a level outside
+        (0, 1).
     """
     if statistic not in _LINEAR:
         raise ValueError(f"statistic must be one of {', '.join(_LINEAR)}, got {statistic!r}")
@@ -364,6 +373,7 @@ def mf_estimate(
 
 
 def _blocks(n: np.ndarray) -> list[tuple[int, int]]:
+    """Row ranges ``[a, b)`` between consecutive distinct sample sizes (from 0)."""
     edges = [0, *sorted(set(int(m) for m in n))]
     return [(a, b) for a, b in itertools.pairwise(edges) if b > a]
 
@@ -496,8 +506,9 @@ class Allocation(ResultMixin):
 
 def _work_ratio(terms: list[tuple[np.ndarray, np.ndarray]], n0: float, r: np.ndarray,
                 w: np.ndarray, subset: Sequence[int], estimator: str) -> float:
-    """Mean over ``terms`` of ``Var_MF (1 + w.r) / V_0(n_0)`` (models outside ``subset``
-    not run).
+    """Mean over ``terms`` of ``Var_MF (1 + w.r) / V_0(n_0)``.
+
+    The models outside ``subset`` are not run.
     """
     K = w.size
     rr = np.ones(K)
@@ -515,8 +526,10 @@ def _work_ratio(terms: list[tuple[np.ndarray, np.ndarray]], n0: float, r: np.nda
 
 def _starts(A: np.ndarray, w: np.ndarray, subset: Sequence[int], max_ratio: float
             ) -> list[np.ndarray]:
-    """Starting points of the optimiser (``log r``): ratios growing as the correlation falls,
-    and the MFMC closed form where its conditions hold.
+    """Starting points of the optimiser (``log r``).
+
+    Ratios growing as the correlation falls, and the MFMC closed form where its conditions
+    hold.
     """
     sd = np.sqrt(np.diag(A))
     rho = np.array([abs(A[0, k]) / (sd[0] * sd[k]) for k in subset])
@@ -611,9 +624,30 @@ def allocate(
 
 
 def mfmc_ratios(rho: Sequence[float], cost_ratios: Sequence[float]) -> np.ndarray:
-    """Peherstorfer et al. (2016), Thm. 3.4: ``r_k = sqrt(w_0 (rho_k^2 - rho_(k+1)^2) /
-    (w_k (1 - rho_1^2)))`` for models ordered by decreasing ``|rho|`` that satisfy the
-    theorem's conditions (checked: ``ValueError`` otherwise).
+    """MFMC's optimal sample-size ratios for the mean (Peherstorfer et al. 2016, Thm. 3.4).
+
+    ``r_k = sqrt(w_0 (rho_k^2 - rho_(k+1)^2) / (w_k (1 - rho_1^2)))`` with ``w_0 = 1`` and
+    ``rho_(K+1) = 0``, for models ordered by decreasing ``|rho|`` that satisfy the
+    theorem's conditions.
+
+    Parameters
+    ----------
+    rho : sequence of float, length K
+        Correlation of each low-fidelity model with the high-fidelity one, ``|rho|``
+        strictly decreasing and below 1.
+    cost_ratios : sequence of float, length K
+        ``w_k``, the cost of a run of each low-fidelity model against a high-fidelity run.
+
+    Returns
+    -------
+    ndarray, shape (K,)
+        ``r_k = n_k / n_0`` before rounding.
+
+    Raises
+    ------
+    ValueError
+        If the lengths differ or are zero, the ``|rho|`` do not decrease strictly below 1,
+        or the theorem's cost condition fails for a model.
     """
     rh = np.abs(np.asarray(rho, dtype=float).ravel())
     w = np.asarray(cost_ratios, dtype=float).ravel()
@@ -674,8 +708,9 @@ def control_variate(
     statistic: str = "mean",
     level: float = 0.95,
 ) -> ControlVariateResult:
-    """Two-model estimate ``s_hi(N) + alpha (s_lo(M) - s_lo(N))`` (:func:`mf_estimate` with
-    one low-fidelity model).
+    """Two-model estimate ``s_hi(N) + alpha (s_lo(M) - s_lo(N))``.
+
+    :func:`mf_estimate` with one low-fidelity model and the analytic standard error.
 
     Parameters
     ----------
@@ -683,6 +718,11 @@ def control_variate(
     y_lo : array_like, shape (M,), M >= N (its first ``N`` paired with ``y_hi``)
     statistic : {"mean", "variance", "std"}
     level : float
+        Level of the interval.
+
+    Returns
+    -------
+    ControlVariateResult
 
     Raises
     ------
@@ -711,7 +751,25 @@ def control_variate(
 def optimal_ratio(rho: float, cost_ratio: float) -> float:
     """``M / N`` minimising the mean estimator's variance for a budget (at least 1).
 
-    ``rho`` the correlation of the two models, ``cost_ratio = c_lo / c_hi``.
+    ``sqrt(rho^2 / (w (1 - rho^2)))`` with ``w = cost_ratio``, the two-model case of
+    :func:`mfmc_ratios`, raised to 1 when smaller.
+
+    Parameters
+    ----------
+    rho : float
+        Correlation of the two models' outputs, in [-1, 1].
+    cost_ratio : float
+        ``c_lo / c_hi``, positive.
+
+    Returns
+    -------
+    float
+        ``M / N`` before rounding; ``inf`` for ``|rho| = 1``.
+
+    Raises
+    ------
+    ValueError
+        For ``rho`` outside [-1, 1] or a cost ratio that is not positive.
     """
     if not -1.0 <= rho <= 1.0:
         raise ValueError(f"rho must lie in [-1, 1], got {rho!r}")
@@ -727,6 +785,24 @@ def variance_ratio(rho: float, cost_ratio: float, ratio: float) -> float:
 
     ``(1 + w r) (1 - (1 - 1 / r) rho^2)`` with ``w = cost_ratio`` and ``r = ratio = M / N``;
     below 1 the low-fidelity model pays for itself.
+
+    Parameters
+    ----------
+    rho : float
+        Correlation of the two models' outputs.
+    cost_ratio : float
+        ``c_lo / c_hi``, positive.
+    ratio : float
+        ``M / N``, at least 1.
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ValueError
+        For a ratio below 1 or a cost ratio that is not positive.
     """
     if not ratio >= 1.0:
         raise ValueError(f"ratio M / N must be at least 1, got {ratio!r}")
