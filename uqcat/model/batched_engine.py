@@ -45,8 +45,10 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 
 import numba
 import numpy as np
@@ -68,6 +70,13 @@ from uqcat.dynamics.coupled import (
 from uqcat.dynamics.linearisation import free_index, linearise
 from uqcat.dynamics.offline_online import offline_stage
 
+if TYPE_CHECKING:
+    from uqcat.catenary.assembly import FEModel
+    from uqcat.catenary.sensitivity import StaticSensitivity
+    from uqcat.catenary.spec import Catenary
+    from uqcat.dynamics.coupled import CoupledModel
+    from uqcat.model.files import PantographModel
+
 STATICS = ("linear", "newton", "exact")
 #: Newton steps allowed from the linear state, and the step [m] that ends them.
 NEWTON_STEPS = 4
@@ -79,15 +88,19 @@ EXACT_SOLVER = "offline-online"
 # numba kernels: every state array is (n_dofs, B), C order, the trials innermost
 # --------------------------------------------------------------------------------------
 @numba.njit(cache=True, fastmath=True)
-def _history_forward(indptr, indices, hu, hv, U, V, F, frow, cb, kd, Y, j0, j1, bfa, bfb
-                     ):  # pragma: no cover
-    """``Y = R^{-T} (Hu U + Hv V + F + bf)`` on the rows ``j0:j1``: the history product fused
-    with the forward sweep.
+def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv: np.ndarray,
+                     U: np.ndarray, V: np.ndarray, F: np.ndarray, frow: np.ndarray,
+                     cb: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int,
+                     bfa: np.ndarray, bfb: np.ndarray) -> None:  # pragma: no cover
+    """The history product fused with the forward sweep on the rows ``j0:j1``.
 
-    ``cb`` is LAPACK's upper band of the Cholesky factor of ``K_eff[j0:j1, j0:j1]``,
-    ``cb[kd + i - j, j - j0] = R[i, j]``; ``F`` holds the force rows ``frow[j] >= 0``;
-    ``bfa`` (kd, B) and ``bfb`` (kd, B) the boundary forces of the first and the last
-    ``kd`` rows (``-K_eff[W, out] u_out`` of the frozen dofs outside the window).
+    ``Y = R^{-T} (Hu U + Hv V + F + bf)`` with ``R^T R = K_eff[j0:j1, j0:j1]``. ``indptr``,
+    ``indices`` are the CSR pattern of the history operators and ``hu``, ``hv`` their values
+    on it; ``U``, ``V`` (N, B) the displacements [m] and velocities [m/s]; ``cb`` is
+    LAPACK's upper band of the Cholesky factor, ``cb[kd + i - j, j - j0] = R[i, j]``; ``F``
+    holds the force rows ``frow[j] >= 0`` [N]; ``bfa`` (kd, B) and ``bfb`` (kd, B) the
+    boundary forces of the first and the last ``kd`` rows (``-K_eff[W, out] u_out`` of the
+    frozen dofs outside the window). ``Y`` (N, B) is written on the rows ``j0:j1``.
     """
     B = U.shape[1]
     acc = np.empty(B)
@@ -124,7 +137,8 @@ def _history_forward(indptr, indices, hu, hv, U, V, F, frow, cb, kd, Y, j0, j1, 
 
 
 @numba.njit(cache=True, fastmath=True)
-def _backward(rows, kd, Y, j0, j1):  # pragma: no cover
+def _backward(rows: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int
+              ) -> None:  # pragma: no cover
     """``Y[j0:j1] = R^{-1} Y[j0:j1]`` in place; ``rows[i - j0, d] = R[i, i + d]``."""
     B = Y.shape[1]
     acc = np.empty(B)
@@ -145,8 +159,12 @@ def _backward(rows, kd, Y, j0, j1):  # pragma: no cover
 
 
 @numba.njit(cache=True, fastmath=True)
-def _advance(U, V, Y, c, j0, j1):  # pragma: no cover
-    """Average acceleration on rows ``j0:j1``: ``V = c (Y - U) - V``, ``U = Y``."""
+def _advance(U: np.ndarray, V: np.ndarray, Y: np.ndarray, c: float, j0: int, j1: int
+             ) -> None:  # pragma: no cover
+    """Average acceleration on rows ``j0:j1``: ``V = c (Y - U) - V``, ``U = Y``.
+
+    ``c = 2 / dt`` [1/s]; ``U``, ``Y`` [m] and ``V`` [m/s] are (N, B), updated in place.
+    """
     B = U.shape[1]
     for i in range(j0, j1):
         for t in range(B):
@@ -156,7 +174,7 @@ def _advance(U, V, Y, c, j0, j1):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _small_solve(A, b, n):  # pragma: no cover
+def _small_solve(A: np.ndarray, b: np.ndarray, n: int) -> None:  # pragma: no cover
     """Solve ``A[:n, :n] x = b[:n]`` in place (Gaussian elimination, partial pivoting)."""
     for k in range(n):
         p = k
@@ -187,12 +205,19 @@ def _small_solve(A, b, n):  # pragma: no cover
 
 
 @numba.njit(cache=True)
-def _active_set(yh, G, s, ks, sigma, act, f, y, idx, A, rhs, max_block,  # pragma: no cover
-                max_iter):
+def _active_set(yh: np.ndarray, G: np.ndarray, s: np.ndarray,  # pragma: no cover
+                ks: np.ndarray, sigma: np.ndarray, act: np.ndarray, f: np.ndarray, y: np.ndarray,
+                idx: np.ndarray, A: np.ndarray, rhs: np.ndarray, max_block: int,
+                max_iter: int) -> int:
     """``f = kappa max(0, sigma (yh - s G f))`` exactly, as ``lcp.solve_active_set``.
 
-    ``act`` (bool, m) is the initial guess and returns the active set. Returns the number
-    of linear solves, or ``-1`` if no consistent set was found.
+    ``yh`` (m,) the observations without the forces, ``G`` (m, m) their compliance,
+    ``s``, ``sigma`` (m,) the law of ``CoupledModel.law`` and ``ks = kappa sigma``; ``y``,
+    ``idx``, ``A``, ``rhs`` are work arrays. ``act`` (bool, m) is the initial guess and
+    returns the active set; ``f`` (m,) returns the forces [N]. Whole-set updates for the
+    first ``max_block`` iterations, then one change at a time. Returns the number of
+    iterations (one linear solve each), or ``-1`` if no consistent set was found in
+    ``max_iter``.
     """
     m = yh.shape[0]
     for it in range(1, max_iter + 1):
@@ -244,14 +269,27 @@ def _active_set(yh, G, s, ks, sigma, act, f, y, idx, A, rhs, max_block,  # pragm
 
 
 @numba.njit(cache=True)
-def _contact_step(k, Y, i_head, widx, w, gap, b_index, b_coef, n0, kd_t, comp, Rc, slot,
-                  kh, act, f, lo, hi, off, vals, wire_cols, head_col, dropper_cols,
-                  yh, G, s, ks, sigma, ybuf, idx, A, rhs, coef, fb, dmask):  # pragma: no cover
+def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.ndarray,
+                  gap: np.ndarray, b_index: np.ndarray, b_coef: np.ndarray, n0: np.ndarray,
+                  kd_t: np.ndarray, comp: np.ndarray, Rc: np.ndarray, slot: np.ndarray,
+                  kh: float, act: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                  off: np.ndarray, vals: np.ndarray, wire_cols: np.ndarray, head_col: int,
+                  dropper_cols: np.ndarray, yh: np.ndarray, G: np.ndarray, s: np.ndarray,
+                  ks: np.ndarray, sigma: np.ndarray, ybuf: np.ndarray, idx: np.ndarray,
+                  A: np.ndarray, rhs: np.ndarray, coef: np.ndarray, fb: np.ndarray,
+                  dmask: np.ndarray) -> int:  # pragma: no cover
     """Observe, solve every trial's contact and slack problem, superpose the responses.
 
-    ``G`` holds the dropper-dropper compliance in ``G[1:, 1:]``; row and column 0 are
-    filled here. ``f`` (m, B) returns the forces ``[lambda, p_1 ... p_nd]`` of step ``k``;
-    ``act`` (B, m) carries each trial's active set from step to step. Returns the solves
+    ``Y`` (N, B) holds the history part ``K_eff^{-1} r_n`` [m] and returns the state of
+    step ``k``. The schedule (``widx``, ``w``), the Offline data (``comp``, ``Rc``,
+    ``slot``, the bank ``lo``, ``hi``, ``off``, ``vals`` and its columns) and the dropper
+    vectors are the nominal ones; the gap ``gap`` (n_steps + 1, B) [m] and the tensions
+    ``n0`` (n_d, B) [N] are each trial's, ``kd_t`` (n_d, B) is the dropper stiffness of the
+    law [N/m] and ``kh`` the contact stiffness [N/m]. ``dmask`` (n_d,) marks the droppers
+    inside the computed window. ``G`` holds the dropper-dropper compliance in ``G[1:, 1:]``;
+    row and column 0 are filled here. ``f`` (m, B) returns the forces
+    ``[lambda, p_1 ... p_nd]`` [N] of step ``k``; ``act`` (B, m) carries each trial's active
+    set from step to step; the others are work arrays. Returns the active-set iterations
     used, or -1.
     """
     B = Y.shape[1]
@@ -332,10 +370,18 @@ def _contact_step(k, Y, i_head, widx, w, gap, b_index, b_coef, n0, kd_t, comp, R
 
 
 @numba.njit(cache=True)
-def _correction_forces(Y, U, V, c2dt, beta, arm_idx, arm_dk, b_index, b_coef,  # pragma: no cover
-                       dk, g):
-    """``g = -dK (u + beta v)`` at the new state ``Y`` (before the advance), dense (N, B)
-    rows touched only: the steady-arm blocks and the droppers' rank-one terms."""
+def _correction_forces(Y: np.ndarray, U: np.ndarray, V: np.ndarray,  # pragma: no cover
+                       c2dt: float, beta: float, arm_idx: np.ndarray, arm_dk: np.ndarray,
+                       b_index: np.ndarray, b_coef: np.ndarray, dk: np.ndarray,
+                       g: np.ndarray) -> None:
+    """Operator correction ``g = -dK (u + beta v)`` at the new state ``Y``.
+
+    ``u = Y`` [m] and ``v = c2dt (Y - U) - V`` [m/s] the velocity it implies, before the
+    advance (``c2dt = 2 / dt`` [1/s], ``beta`` the Rayleigh ``beta_r`` [s]). ``dK`` is the
+    steady-arm blocks ``arm_dk`` (n_sa, 3, 3, B) [N/m] on the rows ``arm_idx`` and the
+    droppers' rank-one terms ``dk b_j b_j^T`` (``dk`` (n_d, B) [N/m]). ``g`` (N, B) [N] is
+    zeroed and written on those rows only.
+    """
     B = Y.shape[1]
     n_sa = arm_idx.shape[0]
     nd = b_index.shape[0]
@@ -378,13 +424,18 @@ def _correction_forces(Y, U, V, c2dt, beta, arm_idx, arm_dk, b_index, b_coef,  #
 
 
 @numba.njit(cache=True)
-def _step_forces(F, frow, FC, i_up, uplift, k, widx, w, i_head, b_index, b_coef, f,
-                 corr_rows, g1, g2):  # pragma: no cover
-    """The known forces of a step, ``F_n + F_{n+1}`` (force rows only):
+def _step_forces(F: np.ndarray, frow: np.ndarray, FC: np.ndarray, i_up: int, uplift: float,
+                 k: int, widx: np.ndarray, w: np.ndarray, i_head: int, b_index: np.ndarray,
+                 b_coef: np.ndarray, f: np.ndarray, corr_rows: np.ndarray, g1: np.ndarray,
+                 g2: np.ndarray) -> None:  # pragma: no cover
+    """The known forces of a step, ``F_n + F_{n+1}`` (force rows only).
 
-    ``2 F_up`` on the pantograph, ``2 f_const`` (statically slack droppers, ``FC``), the
-    previous step's contact and dropper forces (``F_n``, ``f`` at ``k - 1``) and the
-    operator correction ``g_n + (2 g_n - g_{n-1})``."""
+    ``2 F_up`` on the pantograph (``uplift`` [N]), ``2 f_const`` (statically slack
+    droppers, ``FC``), the previous step's contact and dropper forces (``F_n``, ``f`` at
+    ``k - 1``) and the operator correction ``g_n + (2 g_n - g_{n-1})`` (``g1 = g_n``,
+    ``g2 = g_{n-1}``, on the rows ``corr_rows``). ``F`` (n_force_rows, B) [N] is
+    overwritten; ``frow`` maps a dof to its force row.
+    """
     nf, B = F.shape
     for i in range(nf):
         for t in range(B):
@@ -414,7 +465,15 @@ def _step_forces(F, frow, FC, i_up, uplift, k, widx, w, i_head, b_index, b_coef,
 
 
 @numba.njit(cache=True)
-def _record(k, Y, f, sa_index, sa_mask, force, arm_max, slack):  # pragma: no cover
+def _record(k: int, Y: np.ndarray, f: np.ndarray, sa_index: np.ndarray,  # pragma: no cover
+            sa_mask: np.ndarray, force: np.ndarray, arm_max: np.ndarray, slack: np.ndarray
+            ) -> None:
+    """Store step ``k``: the contact force, each steady arm's running maximum, slack steps.
+
+    ``force[k]`` takes ``f[0]`` [N]; ``arm_max`` (n_sa, B) the largest displacement [m] of
+    each steady arm's contact-wire node so far (0 for a fixed one); ``slack`` (B,) counts
+    the steps with at least one slack dropper.
+    """
     nsa = sa_index.shape[0]
     m, B = f.shape
     for t in range(B):
@@ -439,7 +498,24 @@ def _record(k, Y, f, sa_index, sa_mask, force, arm_max, slack):  # pragma: no co
 # --------------------------------------------------------------------------------------
 @dataclass
 class BatchedRun:
-    """Counters and timings of the last :meth:`BatchedEngine.run` [s]."""
+    """Counters and timings of the last :meth:`BatchedEngine.run`.
+
+    Attributes
+    ----------
+    n_trials, n_batches, n_steps : int
+        Trials run, batches they were advanced in, time steps of each.
+    n_lcp_iterations : int
+        Active-set iterations over every trial, static starts included.
+    n_static_fallbacks : int
+        Trials whose Newton static state did not converge and were solved exactly.
+    statics_s, dynamics_s, metrics_s, setup_s : float
+        Time [s] spent on the static states, the time loops, the outputs and the engine's
+        set-up.
+    n_contact_loss_steps : ndarray of int, shape (n_trials,)
+        Steps after the first with a contact force of zero.
+    n_dropper_slack_steps : ndarray of int, shape (n_trials,)
+        Steps after the first with at least one slack dropper.
+    """
 
     n_trials: int = 0
     n_batches: int = 0
@@ -482,10 +558,22 @@ class TrialStatics:
     cw_droppers: np.ndarray
 
 
-def _static_active_set(yh, E, ke, s, kappa, sigma, *, max_block_iter: int = 20,
-                       max_iter: int = 500):
-    """:func:`uqcat.dynamics.lcp.solve_active_set` with the compliance columns
-    ``G[:, j] = E^T ke(j)`` computed on demand (the same iteration, the same answer)."""
+def _static_active_set(yh: np.ndarray, E: np.ndarray, ke: Callable[[int], np.ndarray],
+                       s: np.ndarray, kappa: np.ndarray, sigma: np.ndarray, *,
+                       max_block_iter: int = 20, max_iter: int = 500
+                       ) -> tuple[np.ndarray, np.ndarray, int]:
+    """:func:`uqcat.dynamics.lcp.solve_active_set` with compliance columns on demand.
+
+    ``G[:, j] = E^T ke(j)``, with ``E`` (N, 1 + n_d) the force directions and ``ke(j)`` the
+    static response (N,) [m/N] to direction ``j``: the same iteration, the same answer.
+    ``yh``, ``s``, ``kappa``, ``sigma`` (1 + n_d,) as there. Returns the forces
+    (1 + n_d,) [N], the active indices and the iterations.
+
+    Raises
+    ------
+    RuntimeError
+        If no consistent active set is found in ``max_iter`` iterations.
+    """
     m = len(yh)
     ks = kappa * sigma
     act = sigma * yh > 0.0
@@ -531,6 +619,16 @@ class BatchedEngine:
 
     Parameters
     ----------
+    catenary : Catenary
+        The nominal design.
+    pantograph_model : PantographModel
+        The pantograph, its contact stiffness and reference offset.
+    speed_kmh : float
+        Train speed [km/h].
+    uplift_n : float
+        Static uplift force [N].
+    dt : float
+        Time step [s].
     statics : {"linear", "newton", "exact"}
         How each trial's static state is found (module docstring).
     corrections : bool
@@ -549,9 +647,24 @@ class BatchedEngine:
     hop_spans : float
         The window moves in steps of this many spans (its factor of ``K_eff`` is rebuilt
         at each).
+
+    Attributes
+    ----------
+    last_run : BatchedRun
+        Counters and timings of the last :meth:`run`.
+    setup_s : float
+        Time of the shared set-up [s].
+
+    Raises
+    ------
+    ValueError
+        For an unknown ``statics``, a ``batch_size`` that is not a positive integer,
+        ``window_spans`` or ``hop_spans`` that are not positive, or a window on a catenary
+        whose dofs are not numbered along the track.
     """
 
-    def __init__(self, catenary, pantograph_model, *, speed_kmh: float, uplift_n: float,
+    def __init__(self, catenary: Catenary, pantograph_model: PantographModel, *,
+                 speed_kmh: float, uplift_n: float,
                  dt: float = 1e-3, statics: str = "newton", corrections: bool = True,
                  batch_size: int = 64,
                  window_spans: tuple[float, float] | None = (3.0, 2.0),
@@ -583,7 +696,8 @@ class BatchedEngine:
         self._build()
 
     @classmethod
-    def build(cls, catenary, pantograph_model, **kwargs) -> BatchedEngine:
+    def build(cls, catenary: Catenary, pantograph_model: PantographModel, **kwargs: Any
+              ) -> BatchedEngine:
         """The engine with its shared Offline stage (see the class parameters)."""
         return cls(catenary, pantograph_model, **kwargs)
 
@@ -697,7 +811,7 @@ class BatchedEngine:
         self._corr_rows = np.unique(corr).astype(np.int64)
         self.setup_s = time.perf_counter() - t0
 
-    def _row_positions(self, fem, model) -> np.ndarray:
+    def _row_positions(self, fem: FEModel, model: CoupledModel) -> np.ndarray:
         """Position along the track [m] of the node of each permuted catenary row."""
         mesh = fem.mesh
         xg = np.full(fem.n_dofs, np.nan)
@@ -719,7 +833,8 @@ class BatchedEngine:
         _, k, _, _ = bar_forces(q[ad[:, :3]], q[ad[:, 3:]], p[fem.params.arms], fem.arm_ea)
         return k[:, 3:, 3:]
 
-    def _sensitivity(self):
+    def _sensitivity(self) -> StaticSensitivity:
+        """First-order sensitivities of the nominal equilibrium, computed once."""
         if self._sens is None:
             nom = self.nominal
             with threadpool_limits(limits=1, user_api="blas"):
@@ -728,7 +843,21 @@ class BatchedEngine:
 
     # --- statics --------------------------------------------------------------------------
     def static_states(self, deviations: list[Deviations]) -> tuple[TrialStatics, int]:
-        """Each trial's static quantities, and how many needed the exact fallback."""
+        """Each trial's static quantities, and how many needed the exact fallback.
+
+        Parameters
+        ----------
+        deviations : list of Deviations
+            One installation per trial (no dropper spacing error: see :meth:`run`).
+
+        Returns
+        -------
+        statics : TrialStatics
+            One column per trial, in the order of ``deviations``.
+        n_fallbacks : int
+            Trials whose Newton iteration (``statics="newton"``) did not converge and were
+            solved by :func:`~uqcat.catenary.installation.apply_deviations`.
+        """
         nom = self.nominal
         fem = nom.model
         n_fb = 0
@@ -806,6 +935,21 @@ class BatchedEngine:
             ) -> dict[str, np.ndarray]:
         """Every output of ``error_space.OUTPUTS`` for each trial, shape (n_trials,) each.
 
+        The trials are advanced ``batch_size`` at a time; :attr:`last_run` holds the
+        counters and timings afterwards.
+
+        Parameters
+        ----------
+        deviations : list of Deviations
+            One installation per trial, checked against the catenary.
+        batch_size : int, optional
+            Trials advanced together (the engine's ``batch_size`` if omitted).
+
+        Returns
+        -------
+        dict of str to ndarray, shape (n_trials,)
+            The outputs in the units of ``error_space.OUTPUTS``.
+
         Raises
         ------
         ValueError
@@ -862,19 +1006,49 @@ class BatchedEngine:
     def integrate(self, ts: TrialStatics) -> SimpleNamespace:
         """The batched time loop from each trial's static start.
 
-        Returns ``force`` (n_steps + 1, B) [N], ``arm_max`` (n_sa, B) [m] (largest uplift of
-        each steady arm), ``slack`` (B,) (steps with a slack dropper), ``n_iterations``.
+        Parameters
+        ----------
+        ts : TrialStatics
+            The static states of the ``B`` trials of the batch.
+
+        Returns
+        -------
+        SimpleNamespace
+            ``force`` (n_steps + 1, B) [N], ``arm_max`` (n_sa, B) [m] (largest uplift of
+            each steady arm), ``slack`` (B,) (steps with a slack dropper),
+            ``n_iterations`` (active-set iterations, static starts included).
+
+        Raises
+        ------
+        RuntimeError
+            If a step's active-set iteration finds no consistent set of forces.
         """
         with threadpool_limits(limits=1, user_api="blas"):
             return self._integrate(ts)
 
-    def _start(self, ts: TrialStatics, dk_arm: np.ndarray, dk: np.ndarray):
-        """Each trial's static start: ``(K + dK) u = F_up e_1 + f_const + E f`` with the
-        exact contact and slack laws (Eq. 3 at rest, as ``coupled.static_start``).
+    def _start(self, ts: TrialStatics, dk_arm: np.ndarray, dk: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+        """Each trial's static start, ``(K + dK) u = F_up e_1 + f_const + E f``.
 
+        With the exact contact and slack laws (Eq. 3 at rest, as ``coupled.static_start``).
         ``K + dK`` is factorised per trial (its band is the nominal one); the compliance
         columns ``E^T (K + dK)^{-1} e_j`` are computed only for the forces the active-set
         iteration needs.
+
+        Returns
+        -------
+        U : ndarray, shape (N, B)
+            Static displacements [m].
+        forces : ndarray, shape (1 + n_d, B)
+            ``[lambda, p_1 ... p_nd]`` [N].
+        act : ndarray of bool, shape (B, 1 + n_d)
+            The active sets.
+        FC : ndarray, shape (N, B)
+            ``f_const`` of each trial, from its statically slack droppers [N].
+        g : ndarray, shape (N, B)
+            The operator correction ``-dK u`` at rest [N].
+        n_iterations : int
+            Active-set iterations over the batch.
         """
         model, sched = self.model, self.schedule
         N, B = model.N, ts.n0.shape[1]
@@ -896,20 +1070,21 @@ class BatchedEngine:
             if self.corrections and (np.any(dk_arm[..., t]) or np.any(dk[:, t])):
                 cb = self._trial_static_factor(dk_arm[..., t], dk[:, t])
 
-                def solve(b, cb=cb):
+                def solve(b: np.ndarray, cb: np.ndarray = cb) -> np.ndarray:
                     x, _ = lapack.dpbtrs(cb, b, lower=0)
                     return x
 
                 cols: dict[int, np.ndarray] = {}
 
-                def ke(j, solve=solve, cols=cols):
+                def ke(j: int, solve: Callable[[np.ndarray], np.ndarray] = solve,
+                       cols: dict[int, np.ndarray] = cols) -> np.ndarray:
                     if j not in cols:
                         cols[j] = solve(E[:, j])
                     return cols[j]
             else:
                 solve = self.kstat.solve
 
-                def ke(j):
+                def ke(j: int) -> np.ndarray:
                     return self.KE[:, j]
             F0 = FC[:, t].copy()
             F0[model.i_up] += self.uplift_n
@@ -982,8 +1157,13 @@ class BatchedEngine:
 
     def _boundary_force(self, U: np.ndarray, j0: int, j1: int, lo: int, hi: int
                         ) -> tuple[np.ndarray, np.ndarray]:
-        """``-K_eff[W, out] U[out]`` on the first and the last ``kd`` rows of ``lo:hi`` (the
-        rows ``j0:j1`` of the state being the computed ones, ``lo:hi`` a sub-range)."""
+        """``-K_eff[W, out] U[out]`` on the first and the last ``kd`` rows of ``lo:hi``.
+
+        ``U`` (N, B) is the state [m], ``j0:j1`` the rows that may lie outside the window
+        (the catenary's) and ``lo:hi`` the window ``W`` among them; ``out`` are the rows
+        beside it within the half bandwidth ``kd``. Returns the forces on the window's
+        first and last ``kd`` rows, each (kd, B) [N].
+        """
         kd = self._kd
         band = self._keff_band
         B = U.shape[1]
@@ -1011,6 +1191,7 @@ class BatchedEngine:
         return j0, max(j0 + 1, min(n, j1))
 
     def _integrate(self, ts: TrialStatics) -> SimpleNamespace:
+        """:meth:`integrate` without the BLAS thread limit."""
         model, sched, off = self.model, self.schedule, self.offline
         N, n = model.N, model.n
         B = ts.n0.shape[1]
