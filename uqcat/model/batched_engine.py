@@ -948,7 +948,7 @@ class BatchedEngine:
         Returns
         -------
         dict of str to ndarray, shape (n_trials,)
-            The outputs in the units of ``error_space.OUTPUTS``.
+            The outputs, keyed by name, in the units of ``error_space.OUTPUT_UNITS``.
 
         Raises
         ------
