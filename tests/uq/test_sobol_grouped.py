@@ -21,7 +21,6 @@ from uqcat.uq.analytic import GroupedQuadratic
 from uqcat.uq.sobol import (
     MULTIFIDELITY,
     SALTELLI_JANSEN,
-    SobolPlan,
     SobolResult,
     sobol_analyze,
     sobol_analyze_mf,
