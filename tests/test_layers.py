@@ -47,13 +47,7 @@ MAY_IMPORT = {
 # Imports that break the rules today and are being moved out of the way, one commit at a
 # time (docs/design.md, "Where things are moving"). The test fails on any violation not listed
 # here and on any entry that no longer occurs, so the list can only shrink.
-KNOWN: set[tuple[str, str, str]] = {
-    # the study package's parts call each other inside functions: the size check of a study
-    # definition counts the runs of the cost model, and the multifidelity part reads ledger
-    # names and writes meta keys through execution; ledger_path, set_meta and RunFailed
-    # belong in a module below both
-    ("uqcat.study.cost", "uqcat.study.summary", "cycle"),
-}
+KNOWN: set[tuple[str, str, str]] = set()
 
 
 def module_name(path: Path) -> str:

@@ -34,7 +34,8 @@ from .definition import (
     load_study,
     with_trials,
 )
-from .execution import RunFailed, StudyRun, analysis_problems, ledger_path, run_study
+from .execution import StudyRun, analysis_problems, run_study
+from .folder import RunFailed, ledger_path
 from .summary import RunData, Summary, compare_runs, read_run, summarize, write_outputs
 
 __all__ = [

@@ -7,7 +7,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .definition import SOLVER_REFERENCE, SOLVER_SECONDS, Study
+from .definition import SOLVER_REFERENCE, SOLVER_SECONDS, Study, runs_per_point
+
+__all__ = ["CostEstimate", "estimate_cost", "low_cost_ratio", "runs_per_point"]
 
 
 @dataclass
@@ -28,42 +30,6 @@ class CostEstimate:
         """Estimated wall time of the whole study [s]."""
         runs = sum(n * self.weights.get(part, 1.0) for part, n in self.runs_by_part.items())
         return runs * self.seconds_per_run / max(1, self.workers)
-
-
-def runs_per_point(study: Study) -> dict[str, int]:
-    """Model runs of one sweep point, by part of the analysis (``sequential``: at most)."""
-    a = study.analysis
-    out: dict[str, int] = {}
-    if a.method in ("monte_carlo", "pce"):
-        out["mc" if a.method == "monte_carlo" else "pce"] = int(a.trials)  # type: ignore[arg-type]
-    elif a.method == "sequential":
-        out["sequential"] = a.max_trials
-    else:
-        for grouping in a.groups:
-            k = study.n_factors(None if grouping == "inputs" else grouping)
-            step = 2 * k + 2 if a.second_order else k + 2
-            out[f"sobol-{grouping}"] = int(a.samples) * step  # type: ignore[operator]
-            if a.multifidelity is not None:  # the cheap model on M >= N base samples
-                from .multifidelity import sobol_partner
-
-                n_lo = sobol_partner(a.multifidelity)[1]["samples"]
-                out[f"sobollo-{grouping}"] = int(n_lo) * step
-    if a.msets is not None and a.msets["source"] == "fresh":
-        out["msets"] = a.msets["sets"] * sum(a.msets["trials"])
-    if a.multifidelity is not None and a.method == "monte_carlo":
-        from .multifidelity import runs
-
-        out.update(runs(a.multifidelity, int(a.trials)))  # type: ignore[arg-type]
-    if study.is_catenary:
-        out["nominal"] = 1
-        out["spectra"] = min(study.report["spectra_trials"], _main_trials(study))
-    return out
-
-
-def _main_trials(study: Study) -> int:
-    a = study.analysis
-    return int(a.trials if a.trials is not None else a.pilot if a.method == "sequential"
-               else a.samples or 0)
 
 
 def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = None

@@ -933,8 +933,6 @@ def check_resources(study: Study, key: str | None = None) -> None:
     estimate is ``rows * (8 * 4 * (n_inputs + n_outputs) + 64)`` bytes, against
     :func:`memory_limit`. ``key`` names the option that set the size (``--trials``).
     """
-    from .cost import runs_per_point
-
     limit = memory_limit()
     n_in = study.n_inputs()
     n_out = len(OUTPUTS) if study.is_catenary else 1
@@ -956,6 +954,42 @@ def _bytes(n: float) -> str:
             return f"{n:.3g} {unit}"
         n /= 1000
     return f"{n:.3g} PB"  # pragma: no cover
+
+
+def runs_per_point(study: Study) -> dict[str, int]:
+    """Model runs of one sweep point, by part of the analysis (``sequential``: at most)."""
+    a = study.analysis
+    out: dict[str, int] = {}
+    if a.method in ("monte_carlo", "pce"):
+        out["mc" if a.method == "monte_carlo" else "pce"] = int(a.trials)  # type: ignore[arg-type]
+    elif a.method == "sequential":
+        out["sequential"] = a.max_trials
+    else:
+        for grouping in a.groups:
+            k = study.n_factors(None if grouping == "inputs" else grouping)
+            step = 2 * k + 2 if a.second_order else k + 2
+            out[f"sobol-{grouping}"] = int(a.samples) * step  # type: ignore[operator]
+            if a.multifidelity is not None:  # the cheap model on M >= N base samples
+                from .multifidelity import sobol_partner
+
+                n_lo = sobol_partner(a.multifidelity)[1]["samples"]
+                out[f"sobollo-{grouping}"] = int(n_lo) * step
+    if a.msets is not None and a.msets["source"] == "fresh":
+        out["msets"] = a.msets["sets"] * sum(a.msets["trials"])
+    if a.multifidelity is not None and a.method == "monte_carlo":
+        from .multifidelity import runs
+
+        out.update(runs(a.multifidelity, int(a.trials)))  # type: ignore[arg-type]
+    if study.is_catenary:
+        out["nominal"] = 1
+        out["spectra"] = min(study.report["spectra_trials"], _main_trials(study))
+    return out
+
+
+def _main_trials(study: Study) -> int:
+    a = study.analysis
+    return int(a.trials if a.trials is not None else a.pilot if a.method == "sequential"
+               else a.samples or 0)
 
 
 def with_trials(study: Study, n: int) -> Study:

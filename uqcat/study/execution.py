@@ -15,7 +15,8 @@ import numpy as np
 
 from .cost import runs_per_point
 from .definition import Point, Study, StudyError
-from .summary import Summary, jsonable, summarize, write_outputs
+from .folder import RunFailed, jsonable, ledger_path, set_meta
+from .summary import Summary, summarize, write_outputs
 
 
 @dataclass
@@ -28,10 +29,6 @@ class StudyRun:
     n_trials: int
     n_failed: int
     interrupted: bool = False
-
-
-class RunFailed(RuntimeError):
-    """A study could not produce its results (no successful trial, nominal run failed...)."""
 
 
 LOCK_NAME = ".uqcat.lock"
@@ -185,18 +182,6 @@ def check_execution(backend: str, scheduler: str | None, *, source: str = "") ->
                 reason = exc.strerror or type(exc).__name__
                 raise StudyError(f"{where}scheduler {scheduler}: no Dask scheduler answers "
                                  f"there ({reason}); start it or check the address") from None
-
-
-def ledger_path(out: Path, point: int, part: str) -> Path:
-    """Path of the ledger of one sweep point and part in a results folder."""
-    return out / f"ledger-p{point:03d}-{part}.sqlite"
-
-
-def set_meta(path: Path, key: str, value: Any) -> None:
-    """Store an extra JSON value in a ledger (e.g. the nominal outputs)."""
-    from ..uq.ledger import annotate_ledger
-
-    annotate_ledger(path, key, json.dumps(jsonable(value), allow_nan=False))
 
 
 def _record_leg(path: Path, wall_s: float, **execution: Any) -> None:

@@ -330,7 +330,7 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
     """
     from ..uq.ledger import read_ledger
     from ..uq.multifidelity import allocate
-    from .execution import ledger_path, set_meta
+    from .folder import ledger_path, set_meta
 
     cfg = study.analysis.multifidelity
     n0 = int(study.analysis.trials)
@@ -359,7 +359,7 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
         pilots = [P for P in (paired(datas, o, pilot) for o in cfg["allocate_for"])
                   if P.shape[0] >= 4]
         if not pilots or not all(np.isfinite(w)) or not all(x > 0 for x in w):
-            from .execution import RunFailed
+            from .folder import RunFailed
 
             raise RunFailed(f"point {point.index + 1}: the multifidelity pilot has fewer than "
                             "4 paired successful runs of every model")

@@ -26,6 +26,7 @@ from .definition import (
     Study,
     StudyError,
 )
+from .folder import jsonable
 
 
 @dataclass(frozen=True, eq=False)
@@ -660,29 +661,3 @@ def _write_csv(run: RunData, path: Path) -> None:
                             *("" if not np.isfinite(v) else repr(float(v)) for v in d.Y[j]),
                             repr(float(d.wall_s[j])),
                             *(repr(float(v)) for v in d.X[j]), d.errors.get(int(i), "")])
-
-
-def jsonable(value: Any) -> Any:
-    """The value in plain JSON types, NaN and infinities as null.
-
-    Parameters
-    ----------
-    value : any
-        Nested dicts, lists, tuples, numpy arrays and scalars, floats, strings.
-
-    Returns
-    -------
-    any
-        The same structure with dict keys as strings and arrays as lists.
-    """
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return jsonable(value.item())
-    if isinstance(value, float):
-        return value if math.isfinite(value) else None
-    return value
