@@ -246,6 +246,13 @@ def _evaluate_chunk(
 ) -> tuple[np.ndarray, np.ndarray, list[str | None], float, bool, int]:
     """Evaluate one chunk in a worker: ``(idx, Y, reasons, wall_s, retried, pid)``."""
     t0 = time.perf_counter()
+    Y, reasons, retried = _evaluate_rows(model, Xc, m)
+    return idx, Y, reasons, time.perf_counter() - t0, retried, os.getpid()
+
+
+def _evaluate_rows(model: Any, Xc: np.ndarray, m: int
+                   ) -> tuple[np.ndarray, list[str | None], bool]:
+    """The chunk's outputs, failure reasons and whether it was re-evaluated row by row."""
     k = Xc.shape[0]
     retried = False
     try:
@@ -265,7 +272,7 @@ def _evaluate_chunk(
         if reasons[j] is None:
             reasons[j] = NONFINITE
         Y[j] = np.nan
-    return idx, Y, reasons, time.perf_counter() - t0, retried, os.getpid()
+    return Y, reasons, retried
 
 
 def default_chunk_size(n_todo: int, workers: int) -> int:
@@ -340,8 +347,14 @@ def _execute(fn: Callable[..., Any], tasks: Sequence[Any], workers: int, backend
     them with their driver, and a Dask scheduler given from outside keeps its own.
     """
     if backend == "sequential" or (backend == "loky" and workers == 1):
-        for t in tasks:
-            yield fn(*t)
+        # one BLAS/OpenMP thread, as in a worker process (joblib limits those): a model run
+        # in the run's own process with every thread of the machine competes with itself,
+        # and under `nice` beside another job a batched trial took 50 times its time
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1):
+            for t in tasks:
+                yield fn(*t)
         return
     local = backend == "loky" or (backend == "dask" and scheduler is None)
     parent = os.getpid() if local else None
@@ -481,7 +494,9 @@ def run_trials(
                 n_resumed = data.n_trials
         todo = np.flatnonzero(status == "pending")
         workers = cap_workers(workers, max(1, todo.size), backend, scheduler)
-        size = chunk_size or default_chunk_size(todo.size, workers)
+        preferred = int(getattr(model, "preferred_chunk_size", None) or 1)  # a batched model
+        size = chunk_size or max(default_chunk_size(todo.size, workers),
+                                 min(preferred, max(1, todo.size)))
         if size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
         chunks = [todo[i : i + size] for i in range(0, todo.size, size)]
