@@ -60,10 +60,13 @@ support_height = 0.02
 [analysis]
 method = "monte_carlo"
 trials = 6
-[analysis.multifidelity]
+[analysis.multifidelity.models.coarse]
 trials = 14
 element_length_m = 1.2
 dt_s = 2e-3
+[analysis.multifidelity.models.batched]
+kind = "batched"
+trials = 14
 [report]
 spectra_trials = 0
 figures = false
@@ -163,29 +166,35 @@ def test_check_counts_the_allocation_as_an_upper_bound(analytic, capsys):
     assert "mflo-x4 3000" in text and "mflo-x3 400" in text and "at most" in text
 
 
-def test_a_coarse_catenary_as_control_variate(catenary):
+def test_a_coarse_and_a_batched_catenary_as_control_variates(catenary):
     from uqcat.uq.multifidelity import mf_estimate
 
     study, out = catenary
-    hi, lo = _ledgers(out, ["mc", "mflo-coarse"])
-    assert hi.n_trials == 6 and lo.n_trials == 14
-    assert np.array_equal(lo.X[:6], hi.X)  # the same installed catenaries
-    assert not np.array_equal(lo.Y[:6], hi.Y)  # by another model
+    hi, bat, lo = _ledgers(out, ["mc", "mflo-batched", "mflo-coarse"])
+    assert hi.n_trials == 6 and lo.n_trials == bat.n_trials == 14
+    assert np.array_equal(lo.X[:6], hi.X) and np.array_equal(bat.X, lo.X)  # same catenaries
+    assert not np.array_equal(lo.Y[:6], hi.Y)  # by other models
+    assert not np.array_equal(bat.Y[:6], hi.Y)
     j = list(hi.output_names).index("dz_max_mm")
     assert np.corrcoef(hi.Y[:, j], lo.Y[:6, j])[0, 1] > 0.9
+    # the batched engine follows the exact solver from trial to trial (docs/fast.md)
+    for name in ("nu", "dz_max_mm", "f_max_n"):
+        k = list(hi.output_names).index(name)
+        assert np.corrcoef(hi.Y[:, k], bat.Y[:6, k])[0, 1] > 0.98, name
     s = json.loads((out / "summary.json").read_text())
-    assert s["n_trials"] == 6 + 14
+    assert s["n_trials"] == 6 + 14 + 14
     p = s["points"][0]
     for name in ("nu", "dz_max_mm"):
         b = p["outputs"][name]["multifidelity"]
-        assert b["models"][0]["name"] == "coarse" and b["models"][0]["n"] == 14
-        assert 0 < b["models"][0]["cost_ratio"] < 1  # measured in this run
+        assert [(m["name"], m["n"]) for m in b["models"]] == [("batched", 14), ("coarse", 14)]
+        assert all(0 < m["cost_ratio"] < 1 for m in b["models"])  # measured in this run
         k = list(hi.output_names).index(name)
-        r = mf_estimate([hi.Y[:, k], lo.Y[:, k]], statistic="mean")
+        r = mf_estimate([hi.Y[:, k], bat.Y[:, k], lo.Y[:, k]], statistic="mean")
         assert b["mean"]["estimate"] == pytest.approx(r.estimate, rel=1e-12)
     # t_cl is zero in every trial: the probability of contact loss from the exact trials
     prob = p["outputs"]["t_cl_percent"]["multifidelity"]["probability"]
     assert prob["estimate"] == 0 and prob["method"] == "exact-only"
     assert s["definition"]["analysis"]["multifidelity"]["models"] == {
-        "coarse": {"kind": "coarse", "trials": 14, "element_length_m": 1.2, "dt_s": 2e-3}}
+        "coarse": {"kind": "coarse", "trials": 14, "element_length_m": 1.2, "dt_s": 2e-3},
+        "batched": {"kind": "batched", "trials": 14}}
     assert main(["check", str(study)]) == 0

@@ -223,6 +223,9 @@ BROKEN = [
      "trials = 40", "analysis.multifidelity.element_length_m: give the coarse model's"),
     ("mf-unknown-key", "c", "trials = 20", "trials = 20\n[analysis.multifidelity]\n"
      "trials = 40\ndt = 2e-3", "analysis.multifidelity.dt: unknown key"),
+    ("mf-batched-spacing", "c", "support_height = 0.02", "support_height = 0.02\n"
+     "dropper_spacing = 0.02\n[analysis.multifidelity.models.b]\nkind = \"batched\"",
+     "analysis.multifidelity.models.b.kind: 'batched' keeps the nominal mesh"),
     ("spacing-groups", "c", '"monte_carlo"\ntrials = 20',
      '"sobol"\nsamples = 8\ngroups = ["type", "cantilever"]',
      "analysis.groups: expected one of type, dropper, span"),

@@ -82,6 +82,9 @@ STATICS = ("linear", "newton", "exact")
 NEWTON_STEPS = 4
 NEWTON_TOL = 1e-8
 EXACT_SOLVER = "offline-online"
+#: Trials advanced together by default: per trial, the blocked solve costs 0.30 ms a step
+#: with 16 trials and 0.18 ms with 64 on the benchmark's band (one thread)
+DEFAULT_BATCH_SIZE = 64
 
 
 # --------------------------------------------------------------------------------------
@@ -666,7 +669,7 @@ class BatchedEngine:
     def __init__(self, catenary: Catenary, pantograph_model: PantographModel, *,
                  speed_kmh: float, uplift_n: float,
                  dt: float = 1e-3, statics: str = "newton", corrections: bool = True,
-                 batch_size: int = 64,
+                 batch_size: int = DEFAULT_BATCH_SIZE,
                  window_spans: tuple[float, float] | None = (3.0, 2.0),
                  hop_spans: float = 0.25) -> None:
         if statics not in STATICS:

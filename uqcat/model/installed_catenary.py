@@ -100,6 +100,15 @@ class InstalledCatenaryModel:
         return OUTPUTS
 
     @property
+    def preferred_chunk_size(self) -> int | None:
+        """Rows per call the model evaluates best: the batched engine's batch, else None."""
+        if self.solver == "batched":
+            from .batched_engine import DEFAULT_BATCH_SIZE
+
+            return DEFAULT_BATCH_SIZE
+        return None
+
+    @property
     def distribution(self) -> chaospy.Distribution:
         """Joint chaospy distribution of the inputs."""
         return self.space.distribution

@@ -870,9 +870,27 @@ def _load(p: Path) -> Study:
                 raise StudyError(f"{p}: errors.fixed: {exc}") from None
         if study.n_inputs() == 0:
             raise StudyError(f"{p}: errors: every error is fixed; nothing is random")
+        _check_low_fidelity_errors(study)
     check_pce(study)
     check_resources(study)
     return study
+
+
+def _check_low_fidelity_errors(study: Study) -> None:
+    """Refuse a low-fidelity model that cannot represent the study's errors."""
+    from .multifidelity import NOMINAL_MESH_KINDS
+
+    mf = study.analysis.multifidelity
+    moving = "dropper_spacing" in study.errors.distributions
+    if mf is None or not moving:
+        return
+    for name, spec in mf["models"].items():
+        if spec["kind"] in NOMINAL_MESH_KINDS:
+            raise StudyError(
+                f"{study.path}: analysis.multifidelity.models.{name}.kind: {spec['kind']!r} "
+                "keeps the nominal mesh and cannot move droppers (errors.dropper_spacing); "
+                "use kind = 'coarse' or leave the spacing errors to the exact solver "
+                "(offline-online)")
 
 
 def pce_terms(n_inputs: int, order: int, cross_truncation: float = 1.0) -> int:

@@ -48,11 +48,24 @@ def _build_analytic(study: Any, point: Any, settings: Mapping[str, Any]) -> Any:
     return SlowModel(model, seconds_per_trial=sleep, mode="sleep") if sleep > 0 else model
 
 
+def _build_batched(study: Any, point: Any, settings: Mapping[str, Any]) -> Any:
+    """The study's catenary model on the batched low-fidelity engine.
+
+    :mod:`uqcat.model.batched_engine`: the same installed catenaries, every trial's exact
+    static state and contact problem, one factorised nominal operator for a batch of trials.
+    """
+    high = study.build_model(point)
+    return dataclasses.replace(high, solver="batched")
+
+
 #: kind -> (builder, whether it applies to catenary studies)
 LOW_FIDELITY_KINDS: dict[str, tuple[Callable[[Any, Any, Mapping[str, Any]], Any], bool]] = {
     "coarse": (_build_coarse, True),
+    "batched": (_build_batched, True),
     "analytic": (_build_analytic, False),
 }
+#: kinds that keep the nominal mesh, so cannot move droppers (dropper spacing errors)
+NOMINAL_MESH_KINDS = ("batched",)
 
 
 def part_name(name: str) -> str:
@@ -124,6 +137,10 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
                 raise m.error("kind", f"{mk!r} does not apply to a {kind!r} model")
             if mk == "coarse":
                 models[name] = _parse_coarse(m, trials, flat=False)
+            elif mk == "batched":
+                models[name] = {"kind": "batched", "trials": _trials(m, trials)}
+                m.used.add("kind")
+                m.finish()
             else:
                 models[name] = _parse_analytic(m, trials, kind, model_params)
             mt.used.add(name)
@@ -191,6 +208,8 @@ def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
         for key in ("element_length_m", "dt_s"):
             spec[key] = m.number(key, positive=True) if key in m.data else None
             m.used.add(key)
+    elif mk == "batched":
+        spec = {"kind": "batched"}
     else:
         m.used.add("samples")
         spec = _parse_analytic(m, 0, kind, model_params, skip=("samples",), finish=False)

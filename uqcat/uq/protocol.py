@@ -6,7 +6,10 @@ A model is any picklable callable with
 * ``output_names: tuple[str, ...]`` — one name per column of the result;
 * ``__call__(X)`` with ``X`` of shape ``(n, n_inputs)`` returning ``(n, n_outputs)``.
 
-The runner calls it on a whole chunk of trials at once. A heavy model (a catenary mesh, its
+The runner calls it on a whole chunk of trials at once. A model that evaluates many rows
+together for less than their separate cost (a batched engine) may say how many it wants per
+call with an optional ``preferred_chunk_size: int | None``; the runner's default chunks are
+then at least that large. A heavy model (a catenary mesh, its
 factorisations, the offline stage) should pickle lightly — hold its *specification* only —
 and build the expensive state lazily, once per worker process, through
 :func:`uqcat.worker_cache.worker_cache`.
