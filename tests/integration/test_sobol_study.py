@@ -175,6 +175,14 @@ def test_multifidelity_study_with_every_grouping(tmp_path, cheap):
     hi = read_ledger(tmp_path / "out" / "ledger-p000-sobol-span.sqlite")
     lo = read_ledger(tmp_path / "out" / "ledger-p000-sobollo-span.sqlite")
     assert np.array_equal(lo.X[: hi.n_trials], hi.X)
+    # each ledger keeps the plan its design was drawn with, which the summary reads back
+    from uqcat.uq.sobol import SobolPlan
+
+    plan_hi = SobolPlan.from_dict(json.loads(hi.metadata["sobol_plan"]))
+    plan_lo = SobolPlan.from_dict(json.loads(lo.metadata["sobol_plan"]))
+    assert (plan_hi.n_base, plan_lo.n_base) == (16, 64)
+    assert plan_hi.factors == plan_lo.factors == tuple(f"span={k}" for k in range(1, 5))
+    assert plan_hi.n_rows == hi.n_trials and len(plan_hi.groups) == len(hi.input_names)
     figures = {f.stem for f in (tmp_path / "out" / "figures").glob("*.png")}
     assert {"sobol-p000-nu", "sobol-span-p000-nu"} <= figures
     assert not any(f.startswith("pdf-p000-t_cl") for f in figures)

@@ -427,14 +427,17 @@ def _run_locked(study: Study, out_dir: Path, run_trials: Callable[..., Any],
                     common = dict(workers=workers, backend=backend, scheduler=scheduler,
                                   chunk_size=ex["chunk_size"], ledger=led, resume=True,
                                   progress=progress)
+                    plan = None
                     if part == "sequential":
                         _run_sequential(study, model, run_trials, common)
                     else:
                         if X is None:
-                            X, _ = study_design(study, part_model, part)
+                            X, plan = study_design(study, part_model, part)
                         run_trials(part_model, X, **common)
                 finally:
                     led.close()
+                if plan is not None:  # the summary reads the design's plan, not its names
+                    set_meta(path, "sobol_plan", plan.to_dict())
 
             mf = (study.analysis.multifidelity is not None
                   and study.analysis.method == "monte_carlo")

@@ -472,17 +472,22 @@ def _sobol_from_ledger(run: RunData, data: Any, low: Any, part: str, seed: int
 
     a = run.study["analysis"]
     grouping = part[len("sobol-"):]
-    names = tuple(data.input_names)
-    if grouping == "inputs":
-        groups = None
-    elif grouping == "table":
-        owner = {m: g for g, ms in a["group_table"].items() for m in ms}
-        groups = tuple(owner[n] for n in names)
-    else:
-        groups = tuple(group_labels(names, grouping))
-    factors = tuple(dict.fromkeys(groups)) if groups is not None else names
-    plan = SobolPlan(input_names=names, n_base=int(a["samples"]),
-                     calc_second_order=bool(a["second_order"]), groups=groups, factors=factors)
+    stored = data.metadata.get("sobol_plan")
+    if stored is not None:  # the plan the design was drawn with
+        plan = SobolPlan.from_dict(json.loads(stored))
+    else:  # a ledger written before the plan was stored: rebuilt from the names
+        names = tuple(data.input_names)
+        if grouping == "inputs":
+            groups = None
+        elif grouping == "table":
+            owner = {m: g for g, ms in a["group_table"].items() for m in ms}
+            groups = tuple(owner[n] for n in names)
+        else:
+            groups = tuple(group_labels(names, grouping))
+        factors = tuple(dict.fromkeys(groups)) if groups is not None else names
+        plan = SobolPlan(input_names=names, n_base=int(a["samples"]),
+                         calc_second_order=bool(a["second_order"]), groups=groups,
+                         factors=factors)
     rng = spawn(seed, f"sobol/analyze/{grouping}")
     kw = dict(conf_level=a["conf_level"], n_resamples=a["resamples"], rng=rng,
               output_names=data.output_names)
