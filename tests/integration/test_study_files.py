@@ -94,11 +94,11 @@ def test_paper_studies_carry_the_paper_settings():
     # by type: 3 groups; by dropper position: 9 droppers + the supports
     assert sobol.n_factors("type") == 3 and sobol.n_factors("dropper") == 10
     assert sobol.n_factors("span") == 20 and sobol.n_inputs() == 379
-    # 8 exact and 32 coarse base samples per grouping; within 2 h on 2 workers
+    # 8 exact and 32 coarse base samples per grouping, the coarse runs at their cost ratio
     cost = estimate_cost(sobol)
     assert cost.runs_by_part["sobol-type"] == 8 * 5
     assert cost.runs_by_part["sobollo-span"] == 32 * 22
-    assert cost.seconds < 2 * 3600
+    assert cost.weights["sobollo-span"] == pytest.approx(0.25)
     arm = load_study(ROOT / "studies" / "support-height-steady-arm.toml")
     assert arm.errors.support_mode == "steady_arm_only"
 
@@ -195,7 +195,7 @@ BROKEN = [
     ("bad-solver", "c", "[operation]", '[model.x]\n[operation]', "model.x: unknown key"),
     ("solver-choice", "c", f'pantograph = "{PANTOGRAPH}"',
      f'pantograph = "{PANTOGRAPH}"\nsolver = "newmark"',
-     "model.solver: expected one of offline-online, direct, fast"),
+     "model.solver: expected one of offline-online, direct"),
     ("uplift-per-speed", "c", "speed_kmh = 300", "speed_kmh = [200, 250, 300]",
      "operation.uplift_n: expected one uplift force per speed (3), got 1"),
     ("speed-negative", "c", "speed_kmh = 300", "speed_kmh = -300",

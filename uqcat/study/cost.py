@@ -9,7 +9,13 @@ import numpy as np
 
 from .definition import SOLVER_REFERENCE, SOLVER_SECONDS, Study, runs_per_point
 
-__all__ = ["CostEstimate", "estimate_cost", "low_cost_ratio", "runs_per_point"]
+__all__ = ["BATCHED_COST_RATIO", "CostEstimate", "estimate_cost", "low_cost_ratio",
+           "runs_per_point"]
+
+#: Cost of a batched-engine trial against an exact one, everything included: 3.34 s against
+#: 35.5 s wall on 100 trials of scenario (d) on the 20-span benchmark, side by side in one
+#: run of ``benchmarks/lowfi_vs_exact.py`` (docs/fast.md)
+BATCHED_COST_RATIO = 0.094
 
 
 @dataclass
@@ -93,7 +99,8 @@ def low_cost_ratio(study: Study, name: str) -> float:
 
     For the model ``name`` of ``[analysis.multifidelity]``: a coarse catenary in proportion to the
     number of elements and of time steps (measured on the benchmark: 0.30 for 1.2 m and 2 ms
-    against 0.6 m and 1 ms, where this gives 0.25); an analytic model by its ``sleep_s``
+    against 0.6 m and 1 ms, where this gives 0.25); the batched engine by
+    :data:`BATCHED_COST_RATIO`; an analytic model by its ``sleep_s``
     against the study model's (1 when neither sleeps).
     """
     spec = study.analysis.multifidelity["models"][name]  # type: ignore[index]
@@ -103,6 +110,8 @@ def low_cost_ratio(study: Study, name: str) -> float:
             ratio *= study.catenary_at(study.points[0]).element_length / spec["element_length_m"]
         if spec["dt_s"] is not None:
             ratio *= study.model.dt_s / spec["dt_s"]
+    elif spec["kind"] == "batched":
+        ratio = BATCHED_COST_RATIO
     elif spec["kind"] == "analytic" and study.model.sleep_s > 0:
         ratio = max(spec["sleep_s"], 1e-6) / study.model.sleep_s
     return ratio

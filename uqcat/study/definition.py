@@ -34,7 +34,7 @@ from ..model.files import (
 
 ANALYTIC_KINDS = ("ishigami", "sobol_g", "linear_gaussian", "monomial")
 MODEL_KINDS = ("catenary", *ANALYTIC_KINDS)
-SOLVERS = ("offline-online", "direct", "fast")
+SOLVERS = ("offline-online", "direct")
 ANALYSIS_METHODS = ("monte_carlo", "sequential", "sobol", "pce")
 DESIGN_RULES = ("random", "lhs", "sobol", "halton")
 NESTED_RULES = ("random", "sobol", "halton")  # the first N rows of M are the N-row design
@@ -50,12 +50,13 @@ DEFAULT_CATENARY_OUTPUTS = ("nu", "t_cl_percent", "dz_max_mm", "f_max_n", "ss_ma
                             "dss_max_permille")
 
 #: Wall time of one trial [s] on one core of the 20-span benchmark at 300 km/h, dt = 1 ms,
-#: 0.6 m elements, as ``benchmarks/simulate.py`` measured it on the project's 2-core machine
-#: when idle: offline-online 12.9 s plus about 1 s of statics, direct 85 s (the
-#: run stops one span after the measurement window, 10,560 steps).
-#: ``fast``: ``benchmarks/throughput.py`` on 20 spans, batches of 32 at 40 Hz (docs/fast.md).
+#: 0.6 m elements (the run stops one span after the measurement window, 10,560 steps), on
+#: the project's 2-core machine: offline-online 36.6 s an installed trial of scenario (d)
+#: with one worker, ``benchmarks/study_throughput.py`` (the same machine once gave 12.9 s
+#: of dynamics; it is shared, and its speed varies by that much); direct 85 s from
+#: ``benchmarks/simulate.py`` in the faster period, scaled by the same factor 2.8.
 #: ``uqcat check --measure`` times one run instead.
-SOLVER_SECONDS = {"offline-online": 12.0, "direct": 86.0, "fast": 9.5}
+SOLVER_SECONDS = {"offline-online": 36.6, "direct": 240.0}
 SOLVER_REFERENCE = {"n_spans": 20, "speed_kmh": 300.0, "dt_s": 1e-3}
 
 
@@ -480,10 +481,6 @@ def _parse_model(root: Section, study_path: Path) -> tuple[ModelConfig, Any, Any
             solver=sec.string("solver", "offline-online", choices=SOLVERS),
             dt_s=sec.number("dt_s", 1e-3, positive=True, check=dt_problem),
         )
-        if cfg.solver == "fast":
-            raise sec.error("solver", "'fast' cannot run a study: the nominal and spectra "
-                                      "runs have no fast solver; use offline-online or "
-                                      "direct")
         try:
             from ..catenary.spec import vary
 
