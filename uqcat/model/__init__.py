@@ -3,7 +3,6 @@
 Model files to specifications (:mod:`~uqcat.model.files`), one deterministic run
 (:mod:`~uqcat.model.simulation`), the error space and the facts of the inputs and outputs
 (:mod:`~uqcat.model.error_space`), the installed catenary as a black box ``X -> Y``
-(:mod:`~uqcat.model.installed_catenary`) and its modal fast engine
-(:mod:`~uqcat.model.fast_engine`, with its disk cache :mod:`~uqcat.model.disk_cache`). See
-``docs/design.md``.
+(:mod:`~uqcat.model.installed_catenary`) and its batched low-fidelity engine
+(:mod:`~uqcat.model.batched_engine`). See ``docs/design.md``.
 """

@@ -25,7 +25,6 @@ if TYPE_CHECKING:
     import chaospy
 
     from .batched_engine import BatchedEngine
-    from .fast_engine import FastEngine
 from .simulation import (
     SOLVERS,
     Operation,
@@ -54,7 +53,7 @@ class InstalledCatenaryModel:
         See :func:`error_space`.
     speed_kmh, uplift_n : float
         Operation.
-    solver : {"offline-online", "direct", "batched", "fast"}
+    solver : {"offline-online", "direct", "batched"}
         The exact solvers, or a low-fidelity engine that runs the trials of one call
         together on the nominal operator (``"batched"``, :mod:`uqcat.model.batched_engine`;
         no dropper spacing errors).
@@ -77,13 +76,13 @@ class InstalledCatenaryModel:
     timings: dict[str, float] = field(init=False, repr=False, default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.solver not in (*SOLVERS, "fast", "batched"):
+        if self.solver not in (*SOLVERS, "batched"):
             raise ValueError(f"solver: expected one of "
-                             f"{', '.join((*SOLVERS, 'fast', 'batched'))}, got {self.solver!r}")
+                             f"{', '.join((*SOLVERS, 'batched'))}, got {self.solver!r}")
         self.operation = Operation(speed_kmh=self.speed_kmh, uplift_n=self.uplift_n)
         self.space = error_space(self.catenary, self.errors, support_mode=self.support_mode,
                                  fixed=self.fixed)
-        if self.solver in ("fast", "batched") and "dropper_spacing" in self.errors:
+        if self.solver == "batched" and "dropper_spacing" in self.errors:
             raise ValueError(f"solver: {self.solver!r} keeps the nominal mesh and cannot move "
                              "droppers; use solver = 'offline-online' (the exact solver) for "
                              "dropper spacing errors")
@@ -145,21 +144,14 @@ class InstalledCatenaryModel:
         self.timings = {"static_s": t_static, "linearise_s": t_lin, **result.timings}
         return out
 
-    def engine(self) -> FastEngine | BatchedEngine:
-        """The fast or batched engine of this model (built once per process)."""
-        if self.solver == "batched":
-            from .batched_engine import BatchedEngine
+    def engine(self) -> BatchedEngine:
+        """The batched engine of this model (built once per process)."""
+        from .batched_engine import BatchedEngine
 
-            key = ("batched_engine", self.catenary, self.pantograph, self.operation, self.dt)
-            return worker_cache(key, lambda: BatchedEngine.build(
-                self.catenary, self.pantograph, speed_kmh=self.speed_kmh,
-                uplift_n=self.uplift_n, dt=self.dt))
-        from .fast_engine import FastEngine
-
-        key = ("fast_engine", self.catenary, self.pantograph, self.operation, self.dt)
-        return worker_cache(key, lambda: FastEngine.build(
-            self.catenary, self.pantograph, speed_kmh=self.speed_kmh, uplift_n=self.uplift_n,
-            dt=self.dt))
+        key = ("batched_engine", self.catenary, self.pantograph, self.operation, self.dt)
+        return worker_cache(key, lambda: BatchedEngine.build(
+            self.catenary, self.pantograph, speed_kmh=self.speed_kmh,
+            uplift_n=self.uplift_n, dt=self.dt))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Outputs ``(n_trials, n_outputs)`` of the errors ``X (n_trials, n_inputs)`` [m]."""
@@ -167,7 +159,7 @@ class InstalledCatenaryModel:
         if X.shape[1] != self.space.n_inputs:
             raise ValueError(f"expected X of shape (n_trials, {self.space.n_inputs}), "
                              f"got {X.shape}")
-        if self.solver in ("fast", "batched"):
+        if self.solver == "batched":
             t0 = time.perf_counter()
             out = self.engine().run([self.space.deviations(x) for x in X])
             self.timings = {f"{self.solver}_s": time.perf_counter() - t0}
@@ -188,7 +180,7 @@ class InstalledCatenaryModel:
                self.dt)
 
         def build() -> dict[str, float]:
-            if self.solver in ("fast", "batched"):
+            if self.solver == "batched":
                 out = self.engine().run([Deviations.zeros(self.catenary)])
                 return {name: float(v[0]) for name, v in out.items()}
             nominal = nominal_state(self.catenary)
