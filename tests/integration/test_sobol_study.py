@@ -183,6 +183,12 @@ def test_multifidelity_study_with_every_grouping(tmp_path, cheap):
     assert (plan_hi.n_base, plan_lo.n_base) == (16, 64)
     assert plan_hi.factors == plan_lo.factors == tuple(f"span={k}" for k in range(1, 5))
     assert plan_hi.n_rows == hi.n_trials and len(plan_hi.groups) == len(hi.input_names)
+    # and the error space it sampled: names, groupings, laws
+    space = json.loads(hi.metadata["error_space"])
+    assert space["names"] == list(hi.input_names)
+    assert tuple(space["groups"]["span"]) == plan_hi.groups
+    assert set(space["distributions"]) == {"dropper_length", "dropper_spacing",
+                                           "support_height"}
     figures = {f.stem for f in (tmp_path / "out" / "figures").glob("*.png")}
     assert {"sobol-p000-nu", "sobol-span-p000-nu"} <= figures
     assert not any(f.startswith("pdf-p000-t_cl") for f in figures)

@@ -197,6 +197,22 @@ class ErrorSpace:
         """The group of each variable, for grouped Sobol indices (see :func:`group_labels`)."""
         return group_labels(self.names, by)
 
+    def describe(self) -> dict[str, Any]:
+        """The error space as plain JSON values, as a study's ledgers keep it.
+
+        Returns
+        -------
+        dict
+            ``names``, ``kinds``, ``span`` and ``slot`` (one per input), ``groups`` (the
+            labels of every grouping of :data:`GROUPINGS`, one per input),
+            ``support_mode``, ``fixed`` and ``distributions`` (the law of each error type).
+        """
+        return {"names": list(self.names), "kinds": list(self.kinds),
+                "span": self.span.tolist(), "slot": self.slot.tolist(),
+                "groups": {by: group_labels(self.names, by) for by in GROUPINGS},
+                "support_mode": self.support_mode, "fixed": dict(self.fixed),
+                "distributions": dict(self.description)}
+
     def salib_problem(self, groups: str | None = "type") -> dict[str, Any]:
         """A SALib problem for this space (bounds of the unit cube; see ``uq.sobol``).
 

@@ -328,7 +328,9 @@ def _main_part(part: str) -> bool:
 
 def _sobol_step(p: Mapping[str, Any], data: Any, st: Mapping[str, Any], part: str) -> int:
     grouping = part[len("sobol-"):]
-    if grouping == "inputs":
+    if "sobol_plan" in data.metadata:  # the plan the design was drawn with
+        k = len(json.loads(data.metadata["sobol_plan"])["factors"])
+    elif grouping == "inputs":
         k = len(data.input_names)
     elif grouping == "table":
         k = len(st["analysis"]["group_table"])

@@ -438,6 +438,9 @@ def _run_locked(study: Study, out_dir: Path, run_trials: Callable[..., Any],
                     led.close()
                 if plan is not None:  # the summary reads the design's plan, not its names
                     set_meta(path, "sobol_plan", plan.to_dict())
+                space = getattr(part_model, "space", None)
+                if space is not None and path.exists():  # the inputs, described once
+                    set_meta(path, "error_space", space.describe())
 
             mf = (study.analysis.multifidelity is not None
                   and study.analysis.method == "monte_carlo")

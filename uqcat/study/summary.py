@@ -412,6 +412,8 @@ def _n_factors_from(run: RunData, data: Any, part: str) -> int:
 
     grouping = part[len("sobol-"):]
     st = run.study
+    if "sobol_plan" in data.metadata:  # the plan the design was drawn with
+        return len(json.loads(data.metadata["sobol_plan"])["factors"])
     if grouping == "inputs":
         return len(data.input_names)
     if grouping == "table":
