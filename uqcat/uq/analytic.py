@@ -240,9 +240,11 @@ class LinearGaussian:
 
 @dataclass(frozen=True)
 class Monomial:
-    """``y = x^power``, ``x ~ U(0, 1)``: with powers 5, 4, 3, ... the model ensemble of the
-    examples of Gorodetsky et al., "A generalized approximate control variate framework for
-    multifidelity uncertainty quantification", J. Comput. Phys. 408 (2020) 109257.
+    """``y = x^power``, ``x ~ U(0, 1)``: one member of a correlated model ensemble.
+
+    With powers 5, 4, 3, ... the model ensemble of the examples of Gorodetsky et al., "A
+    generalized approximate control variate framework for multifidelity uncertainty
+    quantification", J. Comput. Phys. 408 (2020) 109257.
 
     Closed forms (``p = power``): ``E[y^k] = 1 / (k p + 1)``; ``Cov(x^p, x^q) =
     1 / (p + q + 1) - 1 / ((p + 1)(q + 1))``; quantile ``u^p``; ``P(y > t) = 1 - t^(1/p)``
@@ -259,21 +261,37 @@ class Monomial:
 
     @property
     def distribution(self) -> Any:
+        """Joint chaospy distribution of the input, ``U(0, 1)``."""
         import chaospy
 
         return chaospy.J(chaospy.Uniform(0.0, 1.0))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
+        """Outputs of the inputs.
+
+        Parameters
+        ----------
+        X : ndarray, shape (n, 1)
+            Values of ``x`` in [0, 1].
+
+        Returns
+        -------
+        ndarray, shape (n, 1)
+            ``x^power``.
+        """
         X = _check_x(X, 1)
         return X**self.power
 
     def mean(self) -> float:
+        """Exact mean of the output, ``1 / (p + 1)``."""
         return 1.0 / (self.power + 1.0)
 
     def variance(self) -> float:
+        """Exact variance of the output, ``1 / (2 p + 1) - 1 / (p + 1)^2``."""
         return self.covariance(self)
 
     def std(self) -> float:
+        """Exact standard deviation of the output."""
         return math.sqrt(self.variance())
 
     def covariance(self, other: Monomial) -> float:
@@ -282,19 +300,45 @@ class Monomial:
         return 1.0 / (p + q + 1.0) - 1.0 / ((p + 1.0) * (q + 1.0))
 
     def correlation(self, other: Monomial) -> float:
+        """Pearson correlation of ``x^p`` and ``x^q`` on the same input."""
         return self.covariance(other) / math.sqrt(self.variance() * other.variance())
 
     def quantile(self, u: Any) -> np.ndarray:
+        """Exact quantiles of the output.
+
+        Parameters
+        ----------
+        u : float or array_like
+            Probabilities in [0, 1].
+
+        Returns
+        -------
+        ndarray, shape of ``u``
+            ``u^power`` (``x^power`` increases with ``x``).
+        """
         return np.asarray(u, dtype=float) ** self.power
 
     def exceedance(self, t: Any) -> np.ndarray:
-        """``P(Y > t)``."""
+        """``P(Y > t)``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Thresholds; values outside [0, 1] are clipped to it.
+
+        Returns
+        -------
+        ndarray, shape of ``t``
+            ``1 - t^(1/power)``.
+        """
         return 1.0 - np.clip(np.asarray(t, dtype=float), 0.0, 1.0) ** (1.0 / self.power)
 
     def first_order(self) -> np.ndarray:
+        """Exact first-order Sobol' index, shape (1,): 1, the model has one input."""
         return np.ones(1)
 
     def total_order(self) -> np.ndarray:
+        """Exact total-order Sobol' index, shape (1,): 1, the model has one input."""
         return np.ones(1)
 
 
@@ -486,20 +530,39 @@ class GroupedQuadratic:
 
     @property
     def input_names(self) -> tuple[str, ...]:
+        """Names of the inputs ``x1 .. xd``."""
         return tuple(f"x{i + 1}" for i in range(self.a.size))
 
     @property
     def output_names(self) -> tuple[str, ...]:
+        """Name of the one output, ``("y",)``."""
         return ("y",)
 
     @property
     def distribution(self) -> Any:
+        """Joint chaospy distribution of the inputs.
+
+        ``N(0, 1)`` for every input, or ``U(0, 1)`` when ``unit_inputs`` is set.
+        """
         import chaospy
 
         law = chaospy.Uniform if self.unit_inputs else chaospy.Normal
         return chaospy.J(*[law(0.0, 1.0) for _ in range(self.a.size)])
 
     def __call__(self, X: Any) -> np.ndarray:
+        """Outputs of the inputs.
+
+        Parameters
+        ----------
+        X : array_like, shape (n, d)
+            Values of ``x`` (or of ``u`` in (0, 1) when ``unit_inputs`` is set, mapped to
+            ``x = Phi^-1(u)`` first).
+
+        Returns
+        -------
+        ndarray, shape (n, 1)
+            ``y`` of every row.
+        """
         X = _check_x(X, self.a.size)
         if self.unit_inputs:
             from scipy.special import ndtri
@@ -511,9 +574,11 @@ class GroupedQuadratic:
         return y[:, None]
 
     def mean(self) -> float:
+        """Exact mean of the output: 0, every Hermite term has mean 0."""
         return 0.0
 
     def variance(self) -> float:
+        """Exact variance of the output, ``sum a_i^2 + 2 sum c_i^2 + sum b_p^2``."""
         return float(np.sum(self.a**2) + 2 * np.sum(self.c**2) + np.sum(self.b**2))
 
     def covariance(self, other: GroupedQuadratic) -> float:
@@ -523,6 +588,7 @@ class GroupedQuadratic:
         return float(self.a @ other.a + 2 * self.c @ other.c + self.b @ other.b)
 
     def correlation(self, other: GroupedQuadratic) -> float:
+        """Pearson correlation of ``y`` and ``y_other`` (same inputs and pairs)."""
         return self.covariance(other) / math.sqrt(self.variance() * other.variance())
 
     def groups(self, by: str) -> tuple[str, ...]:
@@ -558,15 +624,32 @@ class GroupedQuadratic:
         return factors, first / v, total / v
 
     def first_order(self) -> np.ndarray:
+        """Exact first-order Sobol' indices of the single inputs, shape (d,)."""
         return self.grouped_indices("inputs")[1]
 
     def total_order(self) -> np.ndarray:
+        """Exact total-order Sobol' indices of the single inputs, shape (d,)."""
         return self.grouped_indices("inputs")[2]
 
     def perturbed(self, *, rel_sigma: float = 0.2, interaction_scale: float = 0.7,
                   rng: Any = 0) -> GroupedQuadratic:
-        """A correlated cheaper stand-in: every linear and quadratic coefficient scaled by
-        ``1 + rel_sigma * N(0, 1)``, every interaction by ``interaction_scale``.
+        """A correlated cheaper stand-in on the same inputs, pairs and groupings.
+
+        Every linear and quadratic coefficient is scaled by ``1 + rel_sigma * N(0, 1)``
+        (independent draws), every interaction coefficient by ``interaction_scale``.
+
+        Parameters
+        ----------
+        rel_sigma : float
+            Relative standard deviation of the scaling of ``a`` and ``c``.
+        interaction_scale : float
+            Factor of every ``b_p``.
+        rng : int, numpy.random.Generator or None
+            Seed or generator of the draws (``numpy.random.default_rng``).
+
+        Returns
+        -------
+        GroupedQuadratic
         """
         gen = np.random.default_rng(rng)
         return GroupedQuadratic(
@@ -664,8 +747,25 @@ ANALYTIC_MODELS: dict[str, Callable[..., Any]] = {
 
 
 def make_analytic(kind: str, **params: Any) -> Any:
-    """Build an analytic model by kind (``"ishigami"``, ``"sobol_g"``, ``"linear_gaussian"``,
-    ``"monomial"``).
+    """Build an analytic model by kind, as a study file names it.
+
+    Parameters
+    ----------
+    kind : {"ishigami", "sobol_g", "linear_gaussian", "monomial"}
+        A key of :data:`ANALYTIC_MODELS`.
+    **params
+        Fields of the model's dataclass (e.g. ``a``, ``b`` of :class:`Ishigami`).
+
+    Returns
+    -------
+    Ishigami, SobolG, LinearGaussian or Monomial
+
+    Raises
+    ------
+    ValueError
+        If ``kind`` is unknown, or a parameter is out of range.
+    TypeError
+        If a parameter is not a field of the model.
     """
     try:
         cls = ANALYTIC_MODELS[kind]
