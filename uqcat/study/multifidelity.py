@@ -1,5 +1,8 @@
-"""``[analysis.multifidelity]``: low-fidelity models of a Monte Carlo study, the pilot and
-allocation of their trials, and the multifidelity estimates of the summary.
+"""``[analysis.multifidelity]``: a study's low-fidelity models and their estimates.
+
+The low-fidelity models of a Monte Carlo study, the pilot and allocation of their trials,
+and the multifidelity estimates of the summary; the parser also reads the one low-fidelity
+model of a Sobol' study (:func:`sobol_partner`).
 
 A low-fidelity model is a name plus a ``kind`` and its settings; :data:`LOW_FIDELITY_KINDS`
 maps each kind to the function that builds it from the study's high-fidelity model, so a
@@ -69,18 +72,49 @@ NOMINAL_MESH_KINDS = ("batched",)
 
 
 def part_name(name: str) -> str:
+    """The part (and ledger) name of the low-fidelity model ``name``, ``mflo-<name>``."""
     return f"{PART_PREFIX}{name}"
 
 
 def model_names(cfg: Mapping[str, Any]) -> list[str]:
-    """The low-fidelity models in their canonical (sorted) order: the ledgers' definitions
-    store mappings with sorted keys.
+    """The low-fidelity models of ``cfg`` in their canonical (sorted) order.
+
+    The order is sorted because the ledgers' definitions store mappings with sorted keys.
+
+    Parameters
+    ----------
+    cfg : mapping
+        ``[analysis.multifidelity]`` as :func:`parse` returns it (or as a ledger stores it).
+
+    Returns
+    -------
+    list of str
     """
     return sorted(cfg["models"])
 
 
 def build_low(study: Any, point: Any, name: str) -> Any:
-    """The low-fidelity model ``name`` of ``[analysis.multifidelity]`` at a sweep point."""
+    """The low-fidelity model ``name`` of ``[analysis.multifidelity]`` at a sweep point.
+
+    Parameters
+    ----------
+    study : Study
+        The study; the low-fidelity model is derived from its model (at ``point``).
+    point : Point
+        The sweep point.
+    name : str
+        A key of ``models`` in ``[analysis.multifidelity]``.
+
+    Returns
+    -------
+    object
+        A picklable black-box model on the same inputs as the study's model.
+
+    Raises
+    ------
+    ValueError
+        If the study has no low-fidelity model ``name``.
+    """
     cfg = study.analysis.multifidelity
     if cfg is None or name not in cfg["models"]:
         raise ValueError(f"the study has no low-fidelity model {name!r}")
@@ -98,6 +132,46 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
     itself; ``samples`` instead of ``trials`` in a Sobol' study) is read as ``models.coarse``.
     A Sobol' study (``method = "sobol"``, ``samples`` its exact base samples) takes exactly
     one model, with its own base samples ``samples >= analysis.samples``.
+
+    Parameters
+    ----------
+    sec : Section
+        The ``[analysis]`` section of the study file; its ``multifidelity`` table is read.
+    method : str
+        ``analysis.method``: ``"monte_carlo"`` or ``"sobol"`` (any other is an error).
+    kind : str
+        The study's model kind, ``"catenary"`` or an analytic kind.
+    trials : int
+        ``analysis.trials``, the exact trials ``N`` of a Monte Carlo study: the default
+        pilot and the least number of trials of a low-fidelity model.
+    rule : str
+        The design rule of a Monte Carlo study; it must be one of ``nested_rules``.
+    nested_rules : sequence of str
+        The rules whose first ``N`` rows are the ``N``-trial design.
+    outputs : sequence of str
+        The study's output names (for ``allocate_for`` and ``exceedance``).
+    model_params : mapping
+        The parameters of an analytic ``[model]``; a low-fidelity analytic model's own
+        parameters are laid over them.
+    samples : int
+        ``analysis.samples`` of a Sobol' study, the exact base samples.
+    second_order : bool
+        ``analysis.second_order`` of a Sobol' study (it must be false).
+
+    Returns
+    -------
+    dict
+        Monte Carlo: ``estimator``, ``pilot``, ``allocate_for``, ``max_ratio``,
+        ``resamples``, ``exceedance`` (output -> threshold ``t`` of ``P(y > t)``, in the
+        output's unit) and ``models`` (name -> settings with ``kind`` and ``trials``, None
+        for trials to allocate; a coarse model's ``element_length_m`` in m and ``dt_s`` in
+        s, None to keep the exact model's). Sobol': ``estimator = "qian2018"`` and ``models``
+        of one model with its ``samples``.
+
+    Raises
+    ------
+    ModelFileError
+        Through ``sec.error``: the message names the file, the key and the value.
     """
     if method == "sobol":
         return _parse_sobol(sec, kind=kind, samples=samples, second_order=second_order,
@@ -224,7 +298,19 @@ def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
 
 
 def sobol_partner(cfg: Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
-    """The one low-fidelity model of a multifidelity Sobol' study: its name and settings."""
+    """The one low-fidelity model of a multifidelity Sobol' study: its name and settings.
+
+    Parameters
+    ----------
+    cfg : mapping
+        ``[analysis.multifidelity]`` of a Sobol' study, as :func:`parse` returns it.
+
+    Returns
+    -------
+    name : str
+    settings : dict
+        A copy, with ``kind`` and the base ``samples`` of the low-fidelity model.
+    """
     ((name, spec),) = cfg["models"].items()
     return name, dict(spec)
 
@@ -299,7 +385,19 @@ def _parse_analytic(t: Any, trials: int, kind: str, model_params: Mapping[str, A
 
 
 def resolved(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """The configuration as plain TOML-able values (``None`` left out)."""
+    """The configuration as plain TOML-able values.
+
+    ``None`` settings and empty tables of the models are left out; the rest is unchanged.
+
+    Parameters
+    ----------
+    cfg : mapping
+        ``[analysis.multifidelity]`` as :func:`parse` returns it.
+
+    Returns
+    -------
+    dict
+    """
     out = {k: v for k, v in cfg.items() if k != "models"}
     out["models"] = {name: {k: v for k, v in spec.items() if v is not None and v != {}}
                      for name, spec in cfg["models"].items()}
@@ -307,7 +405,21 @@ def resolved(cfg: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def runs(cfg: Mapping[str, Any], trials: int) -> dict[str, int]:
-    """Runs of every low-fidelity part (an allocated model: its upper bound)."""
+    """Runs of every low-fidelity part (an allocated model: its upper bound).
+
+    Parameters
+    ----------
+    cfg : mapping
+        ``[analysis.multifidelity]`` of a Monte Carlo study, as :func:`parse` returns it.
+    trials : int
+        The exact trials ``N``.
+
+    Returns
+    -------
+    dict of str to int
+        Part name (``mflo-<name>``) -> the model's fixed trials, or
+        ``ceil(max_ratio * N)`` for a model whose trials are allocated.
+    """
     return {part_name(name): int(spec["trials"]) if spec["trials"] is not None
             else math.ceil(cfg["max_ratio"] * trials) for name, spec in cfg["models"].items()}
 
@@ -329,7 +441,23 @@ def _mean_cost(data: Any, rows: int | None = None) -> float:
 
 
 def paired(datas: Sequence[Any], name: str, rows: int) -> np.ndarray:
-    """Outputs ``name`` of every model on the first ``rows`` rows, rows finite in all."""
+    """Outputs ``name`` of every model on the first ``rows`` rows, rows finite in all.
+
+    Parameters
+    ----------
+    datas : sequence of LedgerData
+        The ledgers of the models (high fidelity first), on one design.
+    name : str
+        An output name.
+    rows : int
+        Design rows to pair: the trial indices ``0 .. rows - 1``.
+
+    Returns
+    -------
+    ndarray, shape (n_pairs, len(datas))
+        One row per design row that every model ran with a finite output, in row order;
+        column ``k`` is model ``k``'s output.
+    """
     cols = []
     for d in datas:
         y = np.full(rows, np.nan)
@@ -342,10 +470,34 @@ def paired(datas: Sequence[Any], name: str, rows: int) -> np.ndarray:
 
 def run_point(study: Any, point: Any, model: Any, out_dir: Path,
               run: Callable[[str, Any, np.ndarray], None], say: Callable[[str], None]) -> None:
-    """The exact and low-fidelity trials of one sweep point: the pilot of paired runs, the
-    allocation (stored in the exact ledger, so a resumed run keeps it), the rest.
+    """The exact and low-fidelity trials of one sweep point of a Monte Carlo study.
 
-    ``run(part, model, X)`` runs the trials of ``X`` into the part's ledger.
+    First the pilot of paired runs, then the allocation (stored in the exact ledger's
+    ``mf_allocation``, so a resumed run keeps it), then the rest of every design. The pilot
+    is skipped when every model's trials are fixed or an allocation is stored. All designs
+    are the first rows of the study's one design, so the pilot rows are not run again.
+
+    Parameters
+    ----------
+    study : Study
+        The study, with ``[analysis.multifidelity]``.
+    point : Point
+        The sweep point.
+    model : object
+        The exact (high-fidelity) black-box model at ``point``.
+    out_dir : Path
+        The study's output folder (the ledgers of the point are in it).
+    run : callable
+        ``run(part, model, X)`` runs the trials of ``X``, shape (n, n_inputs), into the
+        part's ledger, resuming what it holds.
+    say : callable
+        ``say(message)`` reports progress.
+
+    Raises
+    ------
+    RunFailed
+        If no output of ``allocate_for`` has 4 pilot rows run successfully by every model,
+        or a low-fidelity model's cost ratio to the exact model is not positive and finite.
     """
     from ..uq.ledger import read_ledger
     from ..uq.multifidelity import allocate
@@ -403,8 +555,9 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
 
 # --- summary ---------------------------------------------------------------------------------
 def _nested(datas: Sequence[Any], name: str) -> list[np.ndarray]:
-    """Every model's outputs ``name`` on its rows, a row dropped from every model that ran it
-    when it failed in any (the samples stay nested).
+    """Every model's outputs ``name`` on its rows, the samples kept nested.
+
+    A row that failed in any model is dropped from every model that ran it.
     """
     sizes = [int(d.indices.max()) + 1 if d.n_trials else 0 for d in datas]
     big = max(sizes)
@@ -426,7 +579,34 @@ def _pick(r: Any) -> dict[str, Any]:
 def summarize_point(hi: Any, lows: Mapping[str, Any], names: Sequence[str],
                     study: Mapping[str, Any], point_index: int, allocation: str | None
                     ) -> dict[str, dict[str, Any]]:
-    """The ``multifidelity`` block of every output of one sweep point (docs/studies.md)."""
+    """The ``multifidelity`` block of every output of one sweep point (docs/studies.md).
+
+    Parameters
+    ----------
+    hi : LedgerData
+        The exact trials (part ``mc``) of the point.
+    lows : mapping of str to LedgerData
+        The low-fidelity trials by model name.
+    names : sequence of str
+        The outputs to summarize.
+    study : mapping
+        The study definition as the ledger stores it (``analysis``, ``study``,
+        ``outputs``).
+    point_index : int
+        The sweep point's index (it names the random stream of the bootstrap).
+    allocation : str or None
+        The JSON of the exact ledger's ``mf_allocation``, or None when it has none.
+
+    Returns
+    -------
+    dict of str to dict
+        Output name -> its block: the estimator, ``n_hi``, the cost in exact-trial
+        equivalents, the models (trials, cost ratio, correlation ``rho``, used), the stored
+        allocation if any, and the estimates of ``mean``, ``std``, ``probability`` (when an
+        exceedance threshold is set) and ``coverage`` (the quantiles of every coverage level
+        and the spread ``lambda_percent`` of Eq. 10, in per cent); ``error`` instead of
+        (the rest of) the estimates when they cannot be made.
+    """
     from ..uq.coverage import lambda_spread
     from ..uq.multifidelity import mf_estimate, mf_quantiles
     from ..uq.sampling import spawn
