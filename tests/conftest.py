@@ -30,3 +30,11 @@ def pantograph_model():
     from uqcat.model.files import load_pantograph
 
     return load_pantograph(PANTOGRAPH_FILE)
+
+
+@pytest.fixture(scope="session")
+def nominal_benchmark_run(benchmark_catenary, pantograph_model):
+    """The nominal 20-span benchmark at 300 km/h (168.47 N), simulated once per session."""
+    from uqcat.model.simulation import simulate
+
+    return simulate(benchmark_catenary, pantograph_model, speed_kmh=300, uplift_n=168.47)

@@ -6,14 +6,14 @@ Table 3, including nu and dz_max, which the benchmark data as given do not reach
 
 import pytest
 
-from uqcat.model.simulation import simulate, target_mean_force
+from uqcat.model.simulation import target_mean_force
 
 TABLE3 = {"nu": 0.2589, "dz_max_mm": 50.22, "f_max_n": 256.24}  # the paper, Table 3
 
 
 @pytest.fixture(scope="module")
-def nominal(benchmark_catenary, pantograph_model):
-    return simulate(benchmark_catenary, pantograph_model, speed_kmh=300, uplift_n=168.47)
+def nominal(nominal_benchmark_run):
+    return nominal_benchmark_run
 
 
 def test_mean_contact_force_meets_eq9(nominal):

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 
 from uqcat.model.installed_catenary import InstalledCatenaryModel
-from uqcat.model.simulation import simulate
 
 DATA = json.loads((Path(__file__).parents[1] / "data" / "exact_outputs.json").read_text())
 RTOL = 1e-10
@@ -29,8 +28,8 @@ def assert_outputs_equal(got: dict, expected: dict) -> None:
 
 
 @pytest.mark.slow
-def test_nominal_benchmark_outputs_unchanged(benchmark_catenary, pantograph_model):
-    run = simulate(benchmark_catenary, pantograph_model, speed_kmh=300, uplift_n=168.47)
+def test_nominal_benchmark_outputs_unchanged(nominal_benchmark_run):
+    run = nominal_benchmark_run
     assert_outputs_equal(run.metrics, DATA["nominal"])
 
 
