@@ -185,16 +185,9 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
                                          f"(rule is {rule!r})")
     t = sec.table("multifidelity")
     catenary = kind == "catenary"
-    flat = any(k in t.data for k in ("trials", "element_length_m", "dt_s"))
+    flat = _flat_form(sec, t, kind, "trials")
     models: dict[str, dict[str, Any]] = {}
     if flat:
-        if not catenary:
-            raise sec.error("multifidelity", "the flat trials/element_length_m/dt_s describe a "
-                                             f"coarse catenary; a {kind!r} model takes "
-                                             "[analysis.multifidelity.models.<name>] tables")
-        if "models" in t.data:
-            raise t.error("models", "give either models or the flat trials/element_length_m/"
-                                    "dt_s of one coarse model, not both")
         models["coarse"] = _parse_coarse(t, trials, flat=True)
     else:
         mt = t.table("models")
@@ -244,6 +237,25 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
             "models": models}
 
 
+def _flat_form(sec: Any, t: Any, kind: str, size: str) -> bool:
+    """Whether ``[analysis.multifidelity]`` is the flat form of one coarse catenary model.
+
+    ``size`` is its sample-size key (``trials`` in Monte Carlo, ``samples`` in Sobol'); the
+    flat form is refused for an analytic model and beside ``models``.
+    """
+    keys = (size, "element_length_m", "dt_s")
+    if not any(k in t.data for k in keys):
+        return False
+    if kind != "catenary":
+        raise sec.error("multifidelity", f"the flat {'/'.join(keys)} describe a coarse "
+                                         f"catenary; a {kind!r} model takes "
+                                         "[analysis.multifidelity.models.<name>] tables")
+    if "models" in t.data:
+        raise t.error("models", f"give either models or the flat {'/'.join(keys)} of one "
+                                "coarse model, not both")
+    return True
+
+
 def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
                  model_params: Mapping[str, Any]) -> dict[str, Any]:
     """``[analysis.multifidelity]`` of a Sobol' study: its one low-fidelity model."""
@@ -252,15 +264,8 @@ def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
                                          "and total indices only: second_order = false")
     t = sec.table("multifidelity")
     catenary = kind == "catenary"
-    flat = any(k in t.data for k in ("samples", "element_length_m", "dt_s"))
+    flat = _flat_form(sec, t, kind, "samples")
     if flat:
-        if not catenary:
-            raise sec.error("multifidelity", "the flat samples/element_length_m/dt_s describe "
-                                             f"a coarse catenary; a {kind!r} model takes "
-                                             "[analysis.multifidelity.models.<name>] tables")
-        if "models" in t.data:
-            raise t.error("models", "give either models or the flat samples/element_length_m/"
-                                    "dt_s of one coarse model, not both")
         name, m = "coarse", t
     else:
         mt = t.table("models")
