@@ -179,3 +179,27 @@ def test_map_calls_keeps_the_order_of_the_calls_on_every_backend():
         map_calls(_square_or_raise, [(1.0,), (-1.0,)], workers=2)
     with pytest.raises(ValueError, match="unknown backend"):
         map_calls(_square_or_raise, calls, backend="mpi")
+
+
+class _BlasThreads:
+    """Outputs the number of BLAS threads the model sees while it runs."""
+
+    input_names = ("x",)
+    output_names = ("blas_threads",)
+
+    def __call__(self, X):
+        from threadpoolctl import threadpool_info
+
+        n = max((p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"),
+                default=1)
+        return np.full((len(X), 1), float(n))
+
+
+def test_trials_in_the_run_s_own_process_use_one_blas_thread():
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    with threadpool_limits(limits=2, user_api="blas"):  # what the process would use
+        if not any(p["user_api"] == "blas" for p in threadpool_info()):
+            pytest.skip("no BLAS library loaded")
+        res = run_trials(_BlasThreads(), np.zeros((4, 1)), workers=1)
+    assert np.all(res.Y == 1.0)
