@@ -226,6 +226,19 @@ BROKEN = [
     ("mf-batched-spacing", "c", "support_height = 0.02", "support_height = 0.02\n"
      "dropper_spacing = 0.02\n[analysis.multifidelity.models.b]\nkind = \"batched\"",
      "analysis.multifidelity.models.b.kind: 'batched' keeps the nominal mesh"),
+    # the model tables of Monte Carlo and Sobol' studies are read by one helper: both paths
+    ("mf-bad-model-name", "a", "trials = 20", "trials = 20\n"
+     '[analysis.multifidelity.models."lo w"]\nc = 1', "analysis.multifidelity.models.lo w: "
+     "model names are letters"),
+    ("mf-batched-on-analytic", "a", "trials = 20", "trials = 20\n"
+     '[analysis.multifidelity.models.lo]\nkind = "batched"',
+     "analysis.multifidelity.models.lo.kind: 'batched' does not apply to a 'ishigami' model"),
+    ("sobol-mf-bad-model-name", "a", '"monte_carlo"\ntrials = 20', '"sobol"\nsamples = 8\n'
+     '[analysis.multifidelity.models."lo/w"]\nsamples = 16', "analysis.multifidelity.models."
+     "lo/w: model names are letters"),
+    ("sobol-mf-coarse-on-analytic", "a", '"monte_carlo"\ntrials = 20', '"sobol"\nsamples = 8\n'
+     '[analysis.multifidelity.models.lo]\nkind = "coarse"\nsamples = 16',
+     "analysis.multifidelity.models.lo.kind: 'coarse' does not apply to a 'ishigami' model"),
     ("spacing-groups", "c", '"monte_carlo"\ntrials = 20',
      '"sobol"\nsamples = 8\ngroups = ["type", "cantilever"]',
      "analysis.groups: expected one of type, dropper, span"),

@@ -195,13 +195,7 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
             raise t.error("models", "give at least one low-fidelity model, e.g. "
                                     "[analysis.multifidelity.models.coarse]")
         for name in list(mt.data):
-            if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum():
-                raise mt.error(name, "model names are letters, digits, '_' and '-'")
-            m = mt.table(name)
-            mk = m.string("kind", "coarse" if catenary else "analytic",
-                          choices=tuple(LOW_FIDELITY_KINDS))
-            if LOW_FIDELITY_KINDS[mk][1] != catenary:
-                raise m.error("kind", f"{mk!r} does not apply to a {kind!r} model")
+            m, mk = _model_table(mt, name, kind)
             if mk == "coarse":
                 models[name] = _parse_coarse(m, trials, flat=False)
             elif mk == "batched":
@@ -237,6 +231,19 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
             "models": models}
 
 
+def _model_table(mt: Any, name: Any, kind: str) -> tuple[Any, str]:
+    """The table ``[analysis.multifidelity.models.<name>]`` and its checked kind."""
+    if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum():
+        raise mt.error(name, "model names are letters, digits, '_' and '-'")
+    m = mt.table(name)
+    catenary = kind == "catenary"
+    mk = m.string("kind", "coarse" if catenary else "analytic",
+                  choices=tuple(LOW_FIDELITY_KINDS))
+    if LOW_FIDELITY_KINDS[mk][1] != catenary:
+        raise m.error("kind", f"{mk!r} does not apply to a {kind!r} model")
+    return m, mk
+
+
 def _flat_form(sec: Any, t: Any, kind: str, size: str) -> bool:
     """Whether ``[analysis.multifidelity]`` is the flat form of one coarse catenary model.
 
@@ -263,24 +270,17 @@ def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
         raise sec.error("multifidelity", "the multifidelity Sobol' estimator gives first-order "
                                          "and total indices only: second_order = false")
     t = sec.table("multifidelity")
-    catenary = kind == "catenary"
     flat = _flat_form(sec, t, kind, "samples")
-    if flat:
-        name, m = "coarse", t
+    if flat:  # one coarse catenary (_flat_form refused it for an analytic model)
+        name, m, mk = "coarse", t, "coarse"
     else:
         mt = t.table("models")
         if len(mt.data) != 1:
             raise t.error("models", "a Sobol' study takes exactly one low-fidelity model "
                                     f"(got {len(mt.data)}: {', '.join(map(str, mt.data))})")
         name = next(iter(mt.data))
-        if not isinstance(name, str) or not name.replace("_", "").replace("-", "").isalnum():
-            raise mt.error(name, "model names are letters, digits, '_' and '-'")
-        m = mt.table(name)
+        m, mk = _model_table(mt, name, kind)
         mt.used.add(name)
-    mk = m.string("kind", "coarse" if catenary else "analytic",
-                  choices=tuple(LOW_FIDELITY_KINDS)) if not flat else "coarse"
-    if LOW_FIDELITY_KINDS[mk][1] != catenary:
-        raise m.error("kind", f"{mk!r} does not apply to a {kind!r} model")
     n_lo = m.integer("samples", minimum=samples)
     if mk == "coarse":
         spec: dict[str, Any] = {"kind": "coarse"}
