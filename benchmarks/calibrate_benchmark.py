@@ -47,6 +47,7 @@ BOUNDS = ((0.0, 100.0), (20000.0, 22000.0), (0.0, 0.060), (np.log10(300.0), 4.0)
 OUTPUTS = ("nu", "dz_max_mm", "f_max_n", "f_mean_n")
 TABLE3 = (0.2589, 50.22, 256.24, 157.3)  # Table 3 at 300 km/h; F_mean: EN 50367's target
 TOLERANCES = (0.05, 0.10, 0.10, 0.02)  # the fidelity issue's targets
+UPLIFT = {300: 168.47, 250: 138.33, 200: 114.07}  # the paper, section 6.3
 
 
 def models(theta: np.ndarray):
@@ -62,12 +63,12 @@ def models(theta: np.ndarray):
     return cat, panto
 
 
-def run(theta: np.ndarray) -> tuple[np.ndarray, float]:
-    """The four outputs of the nominal run at 300 km/h, and its wall time [s]."""
+def run(theta: np.ndarray, speed_kmh: int = 300) -> tuple[np.ndarray, float]:
+    """The four outputs of the nominal run (the paper's F_up at the speed), its wall time [s]."""
     with threadpool_limits(1):
         t0 = time.perf_counter()
         cat, panto = models(theta)
-        m = simulate(cat, panto, speed_kmh=300, uplift_n=168.47).metrics
+        m = simulate(cat, panto, speed_kmh=speed_kmh, uplift_n=UPLIFT[speed_kmh]).metrics
         return np.array([m[k] for k in OUTPUTS]), time.perf_counter() - t0
 
 
@@ -106,6 +107,10 @@ def fit(X: np.ndarray, Y: np.ndarray) -> None:
     y, wall = run(res.theta)
     print(f"\nthe model at the best data ({wall:.0f} s): " + ", ".join(
         f"{o} {v:.4g} ({(v - t) / t:+.1%})" for o, v, t in zip(OUTPUTS, y, TABLE3, strict=True)))
+    for v in (250, 200):  # held out: the speed trend of the paper's section 6.3
+        y, wall = run(res.theta, v)
+        print(f"  at {v} km/h ({wall:.0f} s): " + ", ".join(
+            f"{o} {x:.4g}" for o, x in zip(OUTPUTS, y, strict=True)))
 
 
 def main() -> None:

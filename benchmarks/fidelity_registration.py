@@ -28,7 +28,7 @@ UPLIFT = {300: 168.47, 250: 138.33, 200: 114.07}  # the paper, section 6.3
 def variants(cat):
     """name -> (description, catenary)."""
     return {
-        "hinged": ("hinged bar 1 m (the file)", cat),
+        "hinged": ("hinged bar 1 m (the file's registration)", cat),
         "hinged-0.3": ("hinged bar 0.3 m", vary(cat, steady_arm_length=0.3)),
         "spring-300": ("vertical spring 300 N/m, 1 kg",
                        vary(cat, steady_arm_kind="spring", steady_arm_stiffness=300.0)),
@@ -49,7 +49,10 @@ def main() -> None:
     ap.add_argument("--speeds", default="300,250,200")
     ap.add_argument("--only", help="comma-separated variant names")
     args = ap.parse_args()
-    cat = load_catenary(ROOT / "models/catenary/benchmark.toml")
+    # the model file holds the messenger along the track (docs/validation.md, section 12);
+    # the registration variants are compared with it sliding
+    cat = vary(load_catenary(ROOT / "models/catenary/benchmark.toml"),
+               messenger_along_track="free")
     panto = load_pantograph(ROOT / "models/pantograph/benchmark.toml")
     speeds = [int(s) for s in args.speeds.split(",")]
     chosen = args.only.split(",") if args.only else None
