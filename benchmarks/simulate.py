@@ -85,8 +85,16 @@ def main() -> None:
         b = rng.standard_normal(model.N)
         floor = repeat(n_steps, lambda: fac.solve(b))
         U = model.envelope
-        x = b.copy()
-        t_band = repeat(n_steps, lambda: envelope_solve(U, x))
+        x = np.empty_like(b)
+
+        def band() -> None:
+            # from the same right-hand side every time: solving in place again and again
+            # would shrink x by K_eff's scale each time into subnormal numbers, whose
+            # arithmetic is many times slower
+            x[:] = b
+            envelope_solve(U, x)
+
+        t_band = repeat(n_steps, band)
         N = model.N
         state = rng.standard_normal(2 * N)
         extra = np.zeros(N)
