@@ -31,7 +31,14 @@ def test_contact_wire_at_design_height_and_positions(found):
     assert np.all(np.sign(y[:-1]) != np.sign(y[1:]))
 
 
-def test_wire_tensions_meet_their_design_values(found):
+@pytest.mark.parametrize("along_track", ["fixed", "free"])
+def test_wire_tensions_meet_their_design_values(found, along_track):
+    """Held along the track, each span of the messenger is form-found to the design tension;
+    sliding (the model file's nominal), the messenger as a whole is, and the supports'
+    along-track balance spreads it over the spans."""
+    if found.model.catenary.messenger_support.along_track != along_track:
+        found = form_find(build_model(vary(found.model.catenary,
+                                           messenger_along_track=along_track)))
     model = found.model
     cat, mesh = model.catenary, model.mesh
     n_el = mesh.n_elements
@@ -40,10 +47,13 @@ def test_wire_tensions_meet_their_design_values(found):
     lengths = found.p[model.params.wires]
     c_mean = np.average(t[n_el:], weights=lengths[n_el:])
     assert c_mean == pytest.approx(cat.contact.tension, rel=1e-10)
+    m_whole = np.average(t[:n_el], weights=lengths[:n_el])
+    assert m_whole == pytest.approx(cat.messenger.tension, rel=1e-10)
+    per_span_rel = 1e-10 if along_track == "fixed" else 1e-6
     for k in range(cat.layout.n_spans):
         sl = slice(mesh.support_cols[k], mesh.support_cols[k + 1])
         m_mean = np.average(t[:n_el][sl], weights=lengths[:n_el][sl])
-        assert m_mean == pytest.approx(cat.messenger.tension, rel=1e-10)
+        assert m_mean == pytest.approx(cat.messenger.tension, rel=per_span_rel)
 
 
 def test_form_found_shape_is_a_static_equilibrium(found):

@@ -48,10 +48,11 @@ def test_a_longer_dropper_lowers_the_contact_wire_there(nominal):
                                                      2]]
     # the dropper got longer by delta (less its tension change over EA)
     assert (mess - mess0)[j] - dz[j] == pytest.approx(delta, rel=1e-2)
-    # the effect fades with distance along the track
+    # the effect fades within the span; beyond it, the messenger sliding along the track
+    # (the model file's nominal) spreads a small change of its length over the spans
     far = np.abs(dz[[j - 1, j - 3, j - per, j - 2 * per]])
-    assert np.all(np.diff(far) < 0)
-    assert far[-1] < 0.01 * abs(dz[j])
+    assert far[0] > far[1]
+    assert np.all(far[1:] < 0.01 * abs(dz[j]))
 
 
 def test_dropper_sensitivity_matches_the_linearised_static_solution(nominal):
@@ -168,10 +169,11 @@ def test_the_line_search_does_not_stall_on_a_coarse_mesh(benchmark_catenary):
 
 
 def test_load_steps_reach_the_equilibrium_newton_misses(benchmark_catenary):
-    """Trial 128 of studies/combined.toml on 1.2 m elements: from the nominal state, Newton
-    stalls at 827 N with three droppers slack (their force law's kink within the step); the
-    deviations applied in load steps reach the equilibrium, and on a trial Newton solves
-    directly the load steps give the same state."""
+    """Trial 128 of studies/combined.toml on 1.2 m elements, the messenger held along the
+    track (the nominal when the case was found; sliding, Newton solves it directly): from
+    the nominal state, Newton stalls at 827 N with three droppers slack (their force law's
+    kink within the step); the deviations applied in load steps reach the equilibrium, and
+    on a trial Newton solves directly the load steps give the same state."""
     from uqcat.catenary.installation import installed_problem, solve_in_load_steps
     from uqcat.catenary.spec import vary
     from uqcat.catenary.statics import ConvergenceError, solve_static
@@ -179,7 +181,7 @@ def test_load_steps_reach_the_equilibrium_newton_misses(benchmark_catenary):
     from uqcat.model.simulation import nominal_state
     from uqcat.uq.sampling import design, spawn
 
-    cat = vary(benchmark_catenary, element_length=1.2)
+    cat = vary(benchmark_catenary, element_length=1.2, messenger_along_track="fixed")
     space = error_space(cat, {"dropper_length": 6.6e-3, "support_height": 0.02})
     X = design(space.distribution, 129, rng=spawn(15, "design"))
     nominal = nominal_state(cat)

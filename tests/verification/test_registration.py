@@ -121,7 +121,7 @@ def test_mid_span_elasticity_hangs_on_messenger_ea_only_when_held_along_track(
     ('\nkind = "hinged"\n', '\nkind = "spring"\n', None),  # valid: the file's 300 N/m
     ('stiffness_n_per_m = 300.0', 'stiffness_n_per_m = 300.0\narm_kind = 1',
      "steady_arm.arm_kind"),
-    ('\nalong_track = "fixed"', '\nalong_track = "sliding"', "messenger_support.along_track"),
+    ('\nalong_track = "free"', '\nalong_track = "sliding"', "messenger_support.along_track"),
 ])
 def test_model_file_registration_keys(tmp_path, old, new, key):
     from uqcat.model.files import ModelFileError, load_catenary
