@@ -49,8 +49,8 @@ def main() -> None:
     ap.add_argument("--speeds", default="300,250,200")
     ap.add_argument("--only", help="comma-separated variant names")
     args = ap.parse_args()
-    # the model file holds the messenger along the track (docs/validation.md, section 12);
-    # the registration variants are compared with it sliding
+    # the registration variants are compared with the messenger sliding (the model file's
+    # nominal since docs/validation.md, section 12; set here so the table stays that one)
     cat = vary(load_catenary(ROOT / "models/catenary/benchmark.toml"),
                messenger_along_track="free")
     panto = load_pantograph(ROOT / "models/pantograph/benchmark.toml")
