@@ -5,6 +5,7 @@ Table 3, including nu and dz_max, which the benchmark data as given do not reach
 """
 
 import pytest
+from test_exact_regression import DATA, assert_outputs_equal
 
 from uqcat.model.simulation import target_mean_force
 
@@ -37,3 +38,10 @@ def test_outputs_are_plausible(nominal):
     assert 0.15 < m["nu"] < 0.35
     assert 30.0 < m["dz_max_mm"] < 120.0
     assert m["f_stat_min_n"] > 0.0
+
+
+@pytest.mark.slow
+def test_nominal_benchmark_outputs_unchanged(nominal):
+    """Every output of the nominal run pinned at 1e-10 (``tests/data/exact_outputs.json``;
+    the installed trials are in ``test_exact_regression.py``)."""
+    assert_outputs_equal(nominal.metrics, DATA["nominal"])

@@ -6,6 +6,9 @@ support height errors, the paper's sigmas), as computed by the numpy Online loop
 the loop was compiled. Any later change of an output beyond 1e-10 relative, by a faster
 kernel, a refactoring or a changed default, fails here; a deliberate change of the model
 regenerates the file (``benchmarks/exact_outputs.py``) and says why in its commit.
+
+The nominal run's check is in ``test_benchmark_nominal.py`` beside Table 3's, so that one
+test worker simulates the nominal benchmark for both.
 """
 
 import json
@@ -25,12 +28,6 @@ def assert_outputs_equal(got: dict, expected: dict) -> None:
     bad = {k: (got[k], v) for k, v in expected.items()
            if not abs(got[k] - v) <= RTOL * max(abs(v), 1e-300)}
     assert not bad, f"outputs moved beyond {RTOL:g} relative: {bad}"
-
-
-@pytest.mark.slow
-def test_nominal_benchmark_outputs_unchanged(nominal_benchmark_run):
-    run = nominal_benchmark_run
-    assert_outputs_equal(run.metrics, DATA["nominal"])
 
 
 @pytest.mark.slow
