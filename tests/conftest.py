@@ -15,6 +15,37 @@ CATENARY_FILE = ROOT / "models" / "catenary" / "benchmark.toml"
 PANTOGRAPH_FILE = ROOT / "models" / "pantograph" / "benchmark.toml"
 
 
+# The files whose tests take longest (20-span runs), first in the order of collection: with
+# pytest-xdist's --dist loadfile the workers take whole files in that order, so the long ones
+# run side by side at the start and the short ones fill in at the end.
+LONGEST_FIRST = (
+    "integration/test_exact_regression.py",
+    "integration/test_benchmark_nominal.py",
+    "verification/test_installation.py",
+    "integration/test_simulate.py",
+    "integration/test_report_study.py",
+    "integration/test_multifidelity_study.py",
+    "integration/test_sobol_study.py",
+    "integration/test_model.py",
+    "integration/test_faults.py",
+    "integration/test_cli_study.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Put the files of ``LONGEST_FIRST`` first, in its order (stable otherwise)."""
+    tests = ROOT / "tests"
+
+    def rank(item):
+        try:
+            path = item.path.relative_to(tests).as_posix()
+        except ValueError:
+            return len(LONGEST_FIRST)
+        return LONGEST_FIRST.index(path) if path in LONGEST_FIRST else len(LONGEST_FIRST)
+
+    items.sort(key=rank)
+
+
 @pytest.fixture(scope="session")
 def benchmark_catenary():
     """The 20-span benchmark catenary of models/catenary/benchmark.toml."""
