@@ -1,8 +1,5 @@
 """Shared fixtures: the benchmark model files and small catenaries built from them."""
 
-import fcntl
-import os
-import pickle
 from pathlib import Path
 
 import pytest
@@ -67,25 +64,12 @@ def pantograph_model():
 
 
 @pytest.fixture(scope="session")
-def nominal_benchmark_run(benchmark_catenary, pantograph_model, tmp_path_factory):
+def nominal_benchmark_run(benchmark_catenary, pantograph_model):
     """The nominal 20-span benchmark at 300 km/h (168.47 N), simulated once per session.
 
-    Under pytest-xdist the workers share one run: the first to need it simulates it under a
-    file lock in the session's common temporary folder, the others read it from there.
+    Only ``test_benchmark_nominal.py`` uses it, so under pytest-xdist's ``--dist loadfile``
+    one worker simulates it.
     """
     from uqcat.model.simulation import simulate
 
-    def run():
-        return simulate(benchmark_catenary, pantograph_model, speed_kmh=300, uplift_n=168.47)
-
-    if "PYTEST_XDIST_WORKER" not in os.environ:
-        return run()
-    shared = tmp_path_factory.getbasetemp().parent
-    path = shared / "nominal_benchmark_run.pickle"
-    with open(shared / "nominal_benchmark_run.lock", "w") as lock:
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if path.exists():
-            return pickle.loads(path.read_bytes())
-        result = run()
-        path.write_bytes(pickle.dumps(result))
-        return result
+    return simulate(benchmark_catenary, pantograph_model, speed_kmh=300, uplift_n=168.47)
