@@ -6,10 +6,10 @@ Prints, from one process on the 20-span benchmark at 300 km/h (1 ms):
 - the floor: ``n_steps`` back-substitutions of the run's own ``K_eff`` with LAPACK's
   ``dpbtrs``, timed alone in the same process, and the ratio run / floor (and Online loop /
   floor);
-- the breakdown of the Online loop: the compiled banded solve alone, the history product
-  fused with the forward pass plus the backward pass, and the rest of the loop (observation,
-  active-set solve, superposition, advance, record), each as ``n_steps`` repetitions timed
-  alone;
+- the breakdown of the Online loop: the compiled banded solve alone, the history (``K_eff u``
+  carried from the last step and one mass product) fused with the forward pass plus the
+  backward pass, and the rest of the loop (observation, active-set solve, superposition,
+  advance, record), each as ``n_steps`` repetitions timed alone;
 - with ``--direct``: the direct integrator's wall time, the ratio direct / offline-online
   and their largest contact-force difference relative to the largest force.
 
@@ -100,17 +100,25 @@ def main() -> None:
         extra = np.zeros(N)
         y = np.empty(N)
         H = model.H
-        hcsr = model.history_csr
+        tied = model.tied_history
+        r0 = model.keff_product(state[:N])
+        r = np.empty(N)
 
         def history_and_solve() -> None:
-            history_forward(*hcsr, state, extra, U.cptr, U.first, U.cvals, U.dinv, y)
+            r[:] = r0
+            # without the Newmark advance the loop fuses with it (that stays in the rest)
+            history_forward(*tied.m_csr, *tied.tail_csr, tied.keff, tied.mass,
+                            model.coef.dt, tied.reach, False, state, r, extra, U.cptr,
+                            U.first, U.cvals, U.dinv, y)
             envelope_backward(U.rptr, U.last, U.rvals, U.dinv, y)
 
         t_hist = repeat(n_steps, history_and_solve) - t_band
         t_csr = repeat(n_steps, lambda: H @ state)
 
+    m_nnz = len(tied.m_csr[2])
     print(f"{args.spans} spans, {model.N} dofs, half bandwidth {fac.kd}, {n_steps} steps, "
-          f"H nnz {H.nnz} ({H.nnz / model.N:.1f} a row); factor envelope "
+          f"H nnz {H.nnz} ({H.nnz / model.N:.1f} a row), M {m_nnz / model.n:.1f} a row; "
+          "factor envelope "
           f"{len(U.cvals) / (fac.kd * model.N):.0%} of the band")
     print(f"kernels loaded/compiled once per process: {t_warm:.2f} s")
     print()
@@ -125,8 +133,10 @@ def main() -> None:
     rows = [
         ("Online loop", tr.loop_s),
         ("  back-substitution (compiled, envelope, forward + backward)", t_band),
-        ("  history product H @ [u; v], fused with the forward pass", t_hist),
-        ("  the rest (observe, active set, superposition, advance, record)",
+        ("  history H @ [u; v] (K_eff u_n carried, one M product), fused with the forward "
+         "pass", t_hist),
+        ("  the rest (observe, active set, superposition, advance (fused with the next "
+         "forward pass), record)",
          tr.loop_s - t_band - t_hist),
         ("outside the Online loop", outside),
         ("  form-finding (nominal statics)", run.timings.get("static_s", 0.0)),

@@ -17,6 +17,10 @@ with ``a3 = a4 = 1, a5 = 0`` the history part becomes
 which needs neither the acceleration nor a damping product: one sparse product
 ``H [u_n; v_n]`` per step, plus the (few) forces of the previous step ``F_n``. The velocity
 follows from ``v_{n+1} = (2 / dt) (u_{n+1} - u_n) - v_n``. Both integrators use this form.
+
+With Rayleigh damping on the catenary, ``K_eff`` ties ``K`` to ``M`` there, so that
+``H`` is ``K_eff`` and ``M`` on those rows (:class:`TiedHistory`); ``K_eff u_n`` is the
+previous step's right-hand side, and the compiled loop's product is the mass matrix's alone.
 """
 
 from __future__ import annotations
@@ -29,7 +33,7 @@ import scipy.sparse as sp
 
 from uqcat.dynamics.banded import BandedCholesky, half_bandwidth, rcm_permutation
 from uqcat.dynamics.contact import dropper_vectors, locate_contact
-from uqcat.dynamics.kernels import EnvelopeFactor, csr_arrays
+from uqcat.dynamics.kernels import EnvelopeFactor, csr_arrays, mass_reach
 from uqcat.dynamics.lcp import solve_active_set
 from uqcat.dynamics.pantograph import Pantograph
 from uqcat.dynamics.system import LinearSystem
@@ -98,6 +102,37 @@ def newmark_coefficients(
         a4=gamma / beta - 1.0,
         a5=0.5 * dt * (gamma / beta - 2.0),
     )
+
+
+@dataclass(frozen=True, eq=False)
+class TiedHistory:
+    """The history operator of the catenary's rows as ``K_eff`` and one mass product.
+
+    On the catenary ``C = alpha_r M + beta_r K``, so ``K_eff = g K + c M`` with
+    ``g = 1 + a1 beta_r`` and ``c = a0 + a1 alpha_r``, and the rows of ``Hu = K_eff - 2 K``
+    are ``keff K_eff + mass M`` with ``keff = 1 - 2 / g`` and ``mass = 2 c / g``. A step's
+    history is then ``keff (K_eff u_n) + M (mass u_n + a2 v_n)``, where ``K_eff u_n`` is the
+    previous step's right-hand side: one product of ``M`` (6 entries a row on the
+    benchmark) instead of ``H``'s 24. The pantograph's rows keep their own.
+
+    Attributes
+    ----------
+    m_csr : tuple of ndarray
+        CSR arrays (:func:`~uqcat.dynamics.kernels.csr_arrays`) of ``M``'s catenary rows,
+        shape (n, N).
+    tail_csr : tuple of ndarray
+        CSR arrays of ``H``'s pantograph rows, shape (3, 2 N).
+    keff, mass : float
+        The coefficients of ``K_eff`` and ``M`` in ``Hu``'s catenary rows [-], [1/s^2].
+    reach : int
+        The farthest column of a row of ``M`` from its diagonal.
+    """
+
+    m_csr: tuple[np.ndarray, np.ndarray, np.ndarray]
+    tail_csr: tuple[np.ndarray, np.ndarray, np.ndarray]
+    keff: float
+    mass: float
+    reach: int
 
 
 @dataclass(eq=False)
@@ -173,9 +208,33 @@ class CoupledModel:
         return EnvelopeFactor.from_band(self.factor.ab)
 
     @cached_property
-    def history_csr(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """CSR arrays of ``H`` with 32-bit indices, for the compiled kernels."""
-        return csr_arrays(self.H)
+    def tied_history(self) -> TiedHistory:
+        """``H`` as ``K_eff`` and one mass product (:class:`TiedHistory`).
+
+        Raises
+        ------
+        ValueError
+            If ``H``'s catenary rows are not ``keff K_eff + mass M`` to rounding (damping
+            that is not Rayleigh's on the catenary).
+        """
+        coef, sysm, n, N = self.coef, self.system, self.n, self.N
+        g = 1.0 + coef.a1 * sysm.beta_r
+        c = coef.a0 + coef.a1 * sysm.alpha_r
+        tie_keff, tie_mass = 1.0 - 2.0 / g, 2.0 * c / g
+        Hu = self.H[:n, :N]
+        misfit = Hu - (tie_keff * (Hu + 2.0 * self.K[:n]) + tie_mass * self.M[:n])
+        scale = abs(Hu).max()
+        if misfit.nnz and abs(misfit).max() > 1e-12 * scale:
+            raise ValueError(
+                "the catenary's damping is not C = alpha_r M + beta_r K: the history "
+                f"operator differs from its Rayleigh form by {abs(misfit).max() / scale:.1e}")
+        m_csr = csr_arrays(self.M[:n])
+        return TiedHistory(m_csr, csr_arrays(self.H[n:]), tie_keff, tie_mass,
+                           mass_reach(*m_csr[:2]))
+
+    def keff_product(self, u: np.ndarray) -> np.ndarray:
+        """``K_eff u`` (N,) from ``H``'s first half and ``K``."""
+        return self.H[:, : self.N] @ u + 2.0 * (self.K @ u)
 
     def map_dofs(self, dofs: np.ndarray) -> np.ndarray:
         """Catenary dof indices (``-1`` = fixed) to permuted indices (``-1`` kept).

@@ -5,7 +5,11 @@ banded back-substitution, a small piecewise-linear solve and a superposition of 
 responses. Written as numpy calls each step pays a Python round trip per operation and a
 temporary per result; compiled, the whole loop runs without allocation and the history
 product is fused with the forward substitution, so that each row of ``K_eff``'s factor and
-of the history operator is read once per step while it is in cache.
+of the history operator is read once per step while it is in cache. The history operator
+itself is read as the mass matrix alone on the catenary's rows: with Rayleigh damping its
+stiffness part is ``K_eff`` and ``M`` (:class:`uqcat.dynamics.coupled.TiedHistory`), and
+``K_eff u_n`` is the previous step's right-hand side with its forces, carried from step to
+step.
 
 The kernels follow the arithmetic of the numpy version they replace (the same formulas and
 the same active-set iteration), but not its summation order: the outputs agree with it to
@@ -282,32 +286,88 @@ def csr_arrays(A: sp.spmatrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return A.indptr.astype(np.int64), A.indices.astype(np.int32), A.data
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _advance(state: np.ndarray, u: np.ndarray, two_dt: float, q: int) -> None:
+    """Newmark's advance of dof ``q``: ``v = (2 / dt) (u' - u) - v``, then ``u = u'``."""
+    N = u.shape[0]
+    state[N + q] = (u[q] - state[q]) * two_dt - state[N + q]
+    state[q] = u[q]
+
+
 @njit(cache=True, nogil=True)
 def history_forward(
-    h_ptr: np.ndarray,
-    h_ind: np.ndarray,
-    h_val: np.ndarray,
+    m_ptr: np.ndarray,
+    m_ind: np.ndarray,
+    m_val: np.ndarray,
+    t_ptr: np.ndarray,
+    t_ind: np.ndarray,
+    t_val: np.ndarray,
+    tie_keff: float,
+    tie_mass: float,
+    dt: float,
+    reach: int,
+    advance: bool,
     state: np.ndarray,
+    r: np.ndarray,
     extra: np.ndarray,
     cptr: np.ndarray,
     first: np.ndarray,
     cvals: np.ndarray,
     dinv: np.ndarray,
-    y: np.ndarray,
+    u: np.ndarray,
 ) -> None:
-    """``y = U^{-T} (H [u; v] + extra)``: the history product fused with the forward pass.
+    """One step's history with one mass product, fused with the forward pass.
 
-    ``H`` is CSR ``(N, 2N)`` (``h_ptr``, ``h_ind``, ``h_val``) and ``state = [u; v]``.
-    Row ``j`` of ``H`` is summed in index order, as scipy's CSR product does, while its
-    numbers are in cache with the factor's column ``j``. (The upper triangles of the
-    symmetric ``Hu`` and ``Hv``, read once with a scatter to the rows below, read fewer
-    numbers but measured slower: the scatter's stores wait on the loads.)
+    On entry ``u`` holds the displacements the last step ended with and ``state = [u; v]``
+    those of the step before; with ``advance``, Newmark's advance to the last step is done
+    here, ``reach`` rows ahead of the history row that needs it (``reach``: the farthest
+    column of a row of ``M`` from its diagonal), so that no separate pass over the vectors
+    is needed; without it ``state`` is already the last step's. On return ``state`` is the
+    last step's, ``u`` holds ``y = U^{-T} (H [u; v] + extra)`` and ``r`` this step's
+    right-hand side ``H [u; v] + extra``.
+
+    On the catenary's rows (Rayleigh damping) the history operator is
+    ``H = [tie_keff K_eff + tie_mass M, (4 / dt) M]``
+    (:class:`~uqcat.dynamics.coupled.TiedHistory`), and ``K_eff u`` is ``r`` on entry (the
+    last step's right-hand side with its forces), so a row costs the ``M`` row (6 entries on
+    the benchmark) instead of the 24 of ``H``; the pantograph's rows (from ``n_cat`` on)
+    are ``H``'s own, CSR ``t_*``. ``m_*`` are the CSR arrays of ``M``'s catenary rows.
     """
-    for j in range(y.shape[0]):
-        r = 0.0
-        for p in range(h_ptr[j], h_ptr[j + 1]):
-            r += h_val[p] * state[h_ind[p]]
-        y[j] = _forward_row(cptr, first, cvals, dinv, y, j, r + extra[j])
+    N = u.shape[0]
+    n_cat = m_ptr.shape[0] - 1
+    two_dt = 2.0 / dt
+    a2 = 2.0 * two_dt
+    ahead = 0 if advance else N
+    for j in range(n_cat):
+        stop = min(j + reach + 1, N)
+        while ahead < stop:
+            _advance(state, u, two_dt, ahead)
+            ahead += 1
+        su = 0.0
+        sv = 0.0
+        for p in range(m_ptr[j], m_ptr[j + 1]):
+            q = m_ind[p]
+            su += m_val[p] * state[q]
+            sv += m_val[p] * state[N + q]
+        rj = tie_keff * r[j] + tie_mass * su + a2 * sv + extra[j]
+        r[j] = rj
+        u[j] = _forward_row(cptr, first, cvals, dinv, u, j, rj)
+    while ahead < N:
+        _advance(state, u, two_dt, ahead)
+        ahead += 1
+    for j in range(n_cat, N):
+        rj = 0.0
+        for p in range(t_ptr[j - n_cat], t_ptr[j - n_cat + 1]):
+            rj += t_val[p] * state[t_ind[p]]
+        rj += extra[j]
+        r[j] = rj
+        u[j] = _forward_row(cptr, first, cvals, dinv, u, j, rj)
+
+
+def mass_reach(m_ptr: np.ndarray, m_ind: np.ndarray) -> int:
+    """The farthest column of a row of CSR ``M`` from its diagonal (:func:`history_forward`)."""
+    rows = np.repeat(np.arange(len(m_ptr) - 1), np.diff(m_ptr))
+    return int(np.max(np.abs(m_ind - rows), initial=0))
 
 
 @njit(cache=True, nogil=True)
@@ -384,9 +444,15 @@ def solve_active_set(
 
 @njit(cache=True, nogil=True)
 def online_loop(
-    h_ptr: np.ndarray,
-    h_ind: np.ndarray,
-    h_val: np.ndarray,
+    m_ptr: np.ndarray,
+    m_ind: np.ndarray,
+    m_val: np.ndarray,
+    t_ptr: np.ndarray,
+    t_ind: np.ndarray,
+    t_val: np.ndarray,
+    tie_keff: float,
+    tie_mass: float,
+    reach: int,
     cptr: np.ndarray,
     first: np.ndarray,
     cvals: np.ndarray,
@@ -422,6 +488,7 @@ def online_loop(
     sa_index: np.ndarray,
     sa_mask: np.ndarray,
     state: np.ndarray,
+    r: np.ndarray,
     f: np.ndarray,
     act: np.ndarray,
     out_force: np.ndarray,
@@ -433,8 +500,10 @@ def online_loop(
 
     Parameters
     ----------
-    h_ptr, h_ind, h_val : ndarray
-        CSR arrays of the history operator ``H = [K_eff - 2 K, (4 / dt) M]`` (N, 2N).
+    m_ptr, m_ind, m_val, t_ptr, t_ind, t_val, tie_keff, tie_mass, reach : ndarray, float, int
+        The history operator ``H = [K_eff - 2 K, (4 / dt) M]`` (N, 2N) as one mass product
+        on the catenary's rows and ``H``'s own pantograph rows (:func:`history_forward`,
+        :class:`~uqcat.dynamics.coupled.TiedHistory`).
     cptr, first, cvals, rptr, last, rvals, dinv : ndarray
         ``K_eff``'s Cholesky factor (the arrays of an :class:`EnvelopeFactor`).
     base : ndarray, shape (N,)
@@ -462,6 +531,8 @@ def online_loop(
     sa_index : ndarray of int; sa_mask : ndarray of bool, shape (n_sa,)
     state : ndarray, shape (2 N,)
         ``[u; v]`` at step 0 on entry, at the last step on return.
+    r : ndarray, shape (N,)
+        ``K_eff u`` at step 0 on entry, at the last step on return.
     f : ndarray, shape (1 + n_d,)
         Forces of step 0 on entry, of the last step on return.
     act : ndarray of bool, shape (1 + n_d,)
@@ -481,7 +552,7 @@ def online_loop(
     nd = dropper_k.shape[0]
     m = 1 + nd
     extra = base.copy()
-    u = np.empty(N)
+    u = state[:N].copy()
     y_h = np.empty(m)
     y = np.empty(m)
     touched = np.empty(5 + 6 * nd, dtype=np.int64)
@@ -510,7 +581,8 @@ def online_loop(
                     touched[nt] = i
                     nt += 1
         # the history part K_eff^{-1} (H [u_n; v_n] + F_{n+1} + F_n)
-        history_forward(h_ptr, h_ind, h_val, state, extra, cptr, first, cvals, dinv, u)
+        history_forward(m_ptr, m_ind, m_val, t_ptr, t_ind, t_val, tie_keff, tie_mass, dt,
+                        reach, k > 1, state, r, extra, cptr, first, cvals, dinv, u)
         envelope_backward(rptr, last, rvals, dinv, u)
         for t in range(nt):
             extra[touched[t]] = base[touched[t]]
@@ -547,9 +619,11 @@ def online_loop(
                     o = off[c] - lo[c]
                     for i in range(lo[c], hi[c]):
                         u[i] += scale * vals[o + i]
+                    r[widx[k, a]] += scale
             o = h_off - h_lo
             for i in range(h_lo, h_hi):
                 u[i] -= lam * vals[o + i]
+            r[i_head] -= lam
         n_slack = 0
         for j in range(nd):
             if f[1 + j] != 0.0:
@@ -560,14 +634,16 @@ def online_loop(
                 o = off[c] - lo[c]
                 for i in range(lo[c], hi[c]):
                     u[i] += fj * vals[o + i]
-        # advance: v' = (2 / dt) (u' - u) - v
-        for i in range(N):
-            state[N + i] = (u[i] - state[i]) * two_dt - state[N + i]
-            state[i] = u[i]
+                for q in range(6):
+                    r[b_index[j, q]] += fj * b_coef[j, q]
+        # (Newmark's advance is fused with the next step's history)
         out_force[k] = lam
         for a in range(3):
             out_z[k, a] = u[n_cat + a]
         for a in range(sa_index.shape[0]):
             out_sa[k, a] = u[sa_index[a]] if sa_mask[a] else 0.0
         out_slack[k] = n_slack
+    if n_steps > 0:
+        for i in range(N):
+            _advance(state, u, two_dt, i)
     return n_it, 0

@@ -297,8 +297,11 @@ def integrate_online(
         base += 2.0 * model.f_const
     U = model.envelope
     bank = offline.bank
+    tied = model.tied_history
+    r = model.keff_product(start.u)
     n_it, failed = online_loop(
-        *model.history_csr, U.cptr, U.first, U.cvals, U.rptr, U.last, U.rvals, U.dinv, base,
+        *tied.m_csr, *tied.tail_csr, tied.keff, tied.mass, tied.reach,
+        U.cptr, U.first, U.cvals, U.rptr, U.last, U.rvals, U.dinv, base,
         model.i_head, model.n, model.coef.dt,
         np.ascontiguousarray(schedule.widx, dtype=np.int64), np.ascontiguousarray(schedule.w),
         schedule.gap, offline.compliance, G, offline.contact_dropper,
@@ -307,7 +310,7 @@ def integrate_online(
         bank.lo, bank.hi, bank.off, bank.vals, offline.wire_cols.astype(np.int64),
         int(offline.head_col), offline.dropper_cols.astype(np.int64),
         model.sa_index.astype(np.int64), model.sa_mask,
-        state, f, act,
+        state, r, f, act,
         traj.contact_force, traj.pantograph_z, traj.steady_arm_uplift, traj.dropper_slack,
     )
     if failed:
