@@ -13,7 +13,10 @@ across a batch of trials what the exact solver redoes for every one of them:
   contact schedule (the same mesh, the same pantograph path);
 * per step, one history product and one banded back-substitution *for the whole batch*,
   with the trials as the innermost, contiguous dimension of every state array (numba
-  kernels below): the factor and the history operator are read once for ``B`` trials.
+  kernels below): the factor and the history operator are read once for ``B`` trials. The
+  history of the catenary's rows is ``K_eff u``, carried from the last step, and one
+  product of the mass matrix (:class:`uqcat.dynamics.coupled.TiedHistory`), as in the
+  exact solver's loop: 6 entries a row instead of 24.
 
 What stays per trial:
 
@@ -137,6 +140,83 @@ def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv
         d = 1.0 / cb[kd, jj]
         for t in range(B):
             Y[j, t] = acc[t] * d
+
+
+@numba.njit(cache=True, fastmath=True)
+def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, mu: np.ndarray,
+                          mv: np.ndarray, tie_keff: float, KU: np.ndarray, U: np.ndarray,
+                          V: np.ndarray, F: np.ndarray, frow: np.ndarray, cb: np.ndarray,
+                          kd: int, Y: np.ndarray, j0: int, j1: int, bfa: np.ndarray,
+                          bfb: np.ndarray) -> None:  # pragma: no cover
+    """:func:`_history_forward` on catenary rows with the history as ``K_eff u`` and ``M``.
+
+    On the catenary's rows ``Hu = tie_keff K_eff + tie_mass M`` and ``Hv = a2 M``
+    (:class:`uqcat.dynamics.coupled.TiedHistory`), so that the history is ``tie_keff KU
+    + M (tie_mass U + a2 V)`` with ``KU = K_eff U`` (N, B) carried from the last step:
+    ``m_ptr``, ``m_ind`` are the CSR pattern of ``M``'s catenary rows, ``mu`` and ``mv``
+    its values times ``tie_mass`` and ``a2``. On return ``KU`` holds, on the rows
+    ``j0:j1``, this step's right-hand side ``H [U; V] + F`` (without the boundary forces,
+    which stand for the frozen dofs' own part of ``K_eff u``).
+    """
+    B = U.shape[1]
+    acc = np.empty(B)
+    for j in range(j0, j1):
+        for t in range(B):
+            acc[t] = tie_keff * KU[j, t]
+        for p in range(m_ptr[j], m_ptr[j + 1]):
+            c = m_ind[p]
+            a = mu[p]
+            b = mv[p]
+            for t in range(B):
+                acc[t] += a * U[c, t] + b * V[c, t]
+        fr = frow[j]
+        if fr >= 0:
+            for t in range(B):
+                acc[t] += F[fr, t]
+        for t in range(B):
+            KU[j, t] = acc[t]
+        if j < j0 + kd:
+            for t in range(B):
+                acc[t] += bfa[j - j0, t]
+        if j >= j1 - kd and j - (j1 - kd) >= 0:
+            for t in range(B):
+                acc[t] += bfb[j - (j1 - kd), t]
+        jj = j - j0
+        i0 = j - kd
+        if i0 < j0:
+            i0 = j0
+        for i in range(i0, j):
+            rij = cb[kd + i - j, jj]
+            for t in range(B):
+                acc[t] -= rij * Y[i, t]
+        d = 1.0 / cb[kd, jj]
+        for t in range(B):
+            Y[j, t] = acc[t] * d
+
+
+@numba.njit(cache=True)
+def _carry_loads(KU: np.ndarray, k: int, f: np.ndarray, widx: np.ndarray, w: np.ndarray,
+                 wire_cols: np.ndarray, i_head: int, b_index: np.ndarray,
+                 b_coef: np.ndarray) -> None:  # pragma: no cover
+    """Add the loads of step ``k``'s forces to ``KU`` (N, B), which stays ``K_eff u``.
+
+    The forces ``f`` (m, B) [N] are those whose responses :func:`_contact_step` superposed.
+    """
+    B = KU.shape[1]
+    for a in range(4):
+        if wire_cols[k, a] < 0 or w[k, a] == 0.0:
+            continue
+        i = widx[k, a]
+        for t in range(B):
+            KU[i, t] += f[0, t] * w[k, a]
+    for t in range(B):
+        KU[i_head, t] -= f[0, t]
+    for d in range(b_index.shape[0]):
+        for c in range(6):
+            i = b_index[d, c]
+            bc = b_coef[d, c]
+            for t in range(B):
+                KU[i, t] += f[1 + d, t] * bc
 
 
 @numba.njit(cache=True, fastmath=True)
@@ -760,6 +840,14 @@ class BatchedEngine:
         self._indices = P.indices.astype(np.int64)
         self._hu = np.asarray(Hu[rows, P.indices]).ravel()
         self._hv = np.asarray(Hv[rows, P.indices]).ravel()
+        # the catenary's rows as K_eff u and one mass product (TiedHistory)
+        tied = model.tied_history
+        m_ptr, m_ind, m_val = tied.m_csr
+        self._m_ptr, self._m_ind = m_ptr, m_ind.astype(np.int64)
+        self._mu = tied.mass * m_val
+        self._mv = (4.0 / self.dt) * m_val
+        self._tie_keff = tied.keff
+        self._keff_csr = (Hu + 2.0 * model.K).tocsr()
         # the factor in both sweeps' layouts
         cb = np.asarray(model.factor.ab)
         kd = model.factor.kd
@@ -1212,6 +1300,7 @@ class BatchedEngine:
         ts_law = dataclasses.replace(ts, k=kd_law)
         U, f, act, FCfull, g, n_it = self._start(ts_law, dk_arm, dk_all)
         V = np.zeros((N, B))
+        KU = np.ascontiguousarray(self._keff_csr @ U)  # K_eff u, carried from step to step
         Y = U.copy()  # rows never computed keep their static state
         FC = np.ascontiguousarray(2.0 * FCfull[self._frows])
         F = np.zeros((len(self._frows), B))
@@ -1272,14 +1361,17 @@ class BatchedEngine:
                                if (j0, j1) == (0, n) else self._window_factor(j0, j1))
                 bfa, bfb = self._boundary_force(U, 0, n, j0, j1) if self.window else (
                     zeros_kd, zeros_kd)
+                # rows that join the window had K_eff u with their neighbours' old state
+                KU[j0:j1] = self._keff_csr[j0:j1] @ U
                 dmask = (d_lo >= j0) & (d_hi <= j1)
                 dk = np.ascontiguousarray(dk_all * dmask[:, None])
                 self._n_windows += 1
             self._window_dofs += j1 - j0
             _step_forces(F, self._frow, FC, model.i_up, self.uplift_n, k, widx, w,
                          model.i_head, b_index, b_coef, f, self._corr_rows, g1, g2)
-            _history_forward(self._indptr, self._indices, self._hu, self._hv, U, V, F,
-                             self._frow, cbw, kd, Y, j0, j1, bfa, bfb)
+            _tied_history_forward(self._m_ptr, self._m_ind, self._mu, self._mv,
+                                  self._tie_keff, KU, U, V, F, self._frow, cbw, kd, Y, j0,
+                                  j1, bfa, bfb)
             _history_forward(self._indptr, self._indices, self._hu, self._hv, U, V, F,
                              self._frow, pcb, kd, Y, n, N, zeros_kd, zeros_kd)
             _backward(rows_w, kd, Y, j0, j1)
@@ -1291,6 +1383,7 @@ class BatchedEngine:
             if it < 0:
                 raise RuntimeError(f"step {k}: active set not found")
             n_it += it
+            _carry_loads(KU, k, f, widx, w, wire_cols, model.i_head, b_index, b_coef)
             if self.corrections:
                 g1, g2 = g2, g1
                 _correction_forces(Y, U, V, c2, beta, self._arm_idx, dk_arm, b_index, b_coef,
