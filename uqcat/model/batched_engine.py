@@ -93,6 +93,34 @@ DEFAULT_BATCH_SIZE = 64
 # --------------------------------------------------------------------------------------
 # numba kernels: every state array is (n_dofs, B), C order, the trials innermost
 # --------------------------------------------------------------------------------------
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _forward_row(acc: np.ndarray, j: int, j0: int, j1: int, kd: int, cb: np.ndarray,
+                 Y: np.ndarray, bfa: np.ndarray, bfb: np.ndarray) -> None:  # pragma: no cover
+    """Row ``j`` of the forward sweep: ``Y[j] = (acc + bf_j - sum_i R[i, j] Y[i]) / R[j, j]``.
+
+    ``acc`` (B,) is the row's right-hand side; the boundary forces ``bfa``, ``bfb`` and
+    the factor ``cb`` are those of :func:`_history_forward`.
+    """
+    B = acc.shape[0]
+    if j < j0 + kd:
+        for t in range(B):
+            acc[t] += bfa[j - j0, t]
+    if j >= j1 - kd and j - (j1 - kd) >= 0:
+        for t in range(B):
+            acc[t] += bfb[j - (j1 - kd), t]
+    jj = j - j0
+    i0 = j - kd
+    if i0 < j0:
+        i0 = j0
+    for i in range(i0, j):
+        rij = cb[kd + i - j, jj]
+        for t in range(B):
+            acc[t] -= rij * Y[i, t]
+    d = 1.0 / cb[kd, jj]
+    for t in range(B):
+        Y[j, t] = acc[t] * d
+
+
 @numba.njit(cache=True, fastmath=True)
 def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv: np.ndarray,
                      U: np.ndarray, V: np.ndarray, F: np.ndarray, frow: np.ndarray,
@@ -123,23 +151,7 @@ def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv
         if fr >= 0:
             for t in range(B):
                 acc[t] += F[fr, t]
-        if j < j0 + kd:
-            for t in range(B):
-                acc[t] += bfa[j - j0, t]
-        if j >= j1 - kd and j - (j1 - kd) >= 0:
-            for t in range(B):
-                acc[t] += bfb[j - (j1 - kd), t]
-        jj = j - j0
-        i0 = j - kd
-        if i0 < j0:
-            i0 = j0
-        for i in range(i0, j):
-            rij = cb[kd + i - j, jj]
-            for t in range(B):
-                acc[t] -= rij * Y[i, t]
-        d = 1.0 / cb[kd, jj]
-        for t in range(B):
-            Y[j, t] = acc[t] * d
+        _forward_row(acc, j, j0, j1, kd, cb, Y, bfa, bfb)
 
 
 @numba.njit(cache=True, fastmath=True)
@@ -175,23 +187,7 @@ def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, mu: np.ndarray,
                 acc[t] += F[fr, t]
         for t in range(B):
             KU[j, t] = acc[t]
-        if j < j0 + kd:
-            for t in range(B):
-                acc[t] += bfa[j - j0, t]
-        if j >= j1 - kd and j - (j1 - kd) >= 0:
-            for t in range(B):
-                acc[t] += bfb[j - (j1 - kd), t]
-        jj = j - j0
-        i0 = j - kd
-        if i0 < j0:
-            i0 = j0
-        for i in range(i0, j):
-            rij = cb[kd + i - j, jj]
-            for t in range(B):
-                acc[t] -= rij * Y[i, t]
-        d = 1.0 / cb[kd, jj]
-        for t in range(B):
-            Y[j, t] = acc[t] * d
+        _forward_row(acc, j, j0, j1, kd, cb, Y, bfa, bfb)
 
 
 @numba.njit(cache=True)
