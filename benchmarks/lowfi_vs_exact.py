@@ -13,7 +13,7 @@ the batched side's set-up and statics included) and their ratio.
 Usage::
 
     python benchmarks/lowfi_vs_exact.py [--trials 100] [--n-spans 20] [--seed 2024]
-        [--batch-size 64] [--statics newton] [--window 3,2] [--no-corrections]
+        [--batch-size 64] [--statics newton] [--window none] [--no-corrections]
         [--exact-store FILE ...] [--timed 4] [--exact-only [--reverse]]
 """
 
@@ -150,7 +150,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2024)
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--statics", default="newton")
-    ap.add_argument("--window", default="3,2", help="spans behind,ahead; \"none\" for all")
+    ap.add_argument("--window", default="none",
+                    help="spans behind,ahead (e.g. 3,2); \"none\" (the default) for all")
     ap.add_argument("--no-corrections", action="store_true")
     ap.add_argument("--save", type=Path, default=None, help="write both samples to this .npz")
     ap.add_argument("--exact-store", type=Path, default=None, nargs="+",

@@ -721,8 +721,12 @@ class BatchedEngine:
     window_spans : (behind, ahead) or None
         Only the dofs from ``behind`` spans behind the pantograph to ``ahead`` spans (plus
         ``hop_spans``) ahead of it are computed; those it has left behind are frozen, those
-        ahead are at rest in their static state (which they are, until the waves from the
-        pantograph reach them). ``None`` computes the whole catenary.
+        ahead are held in their static state. ``None`` (the default) computes the whole
+        catenary. The window holds the wires along the track at its ends: with the
+        messenger sliding at its supports (the benchmark's nominal) the axial motion
+        reaches the whole catenary, and a window of 3 spans behind and 2 ahead, four times
+        cheaper, followed the exact solver with a correlation of only 0.934 on nu and 0.74
+        on dz_max against 0.9991 and 0.9998 without it (``docs/fast.md``).
     hop_spans : float
         The window moves in steps of this many spans (its factor of ``K_eff`` is rebuilt
         at each).
@@ -746,7 +750,7 @@ class BatchedEngine:
                  speed_kmh: float, uplift_n: float,
                  dt: float = 1e-3, statics: str = "newton", corrections: bool = True,
                  batch_size: int = DEFAULT_BATCH_SIZE,
-                 window_spans: tuple[float, float] | None = (3.0, 2.0),
+                 window_spans: tuple[float, float] | None = None,
                  hop_spans: float = 0.25) -> None:
         if statics not in STATICS:
             raise ValueError(f"statics: expected one of {', '.join(STATICS)}, got {statics!r}")
