@@ -847,7 +847,6 @@ class BatchedEngine:
         self._mu = tied.mass * m_val
         self._mv = (4.0 / self.dt) * m_val
         self._tie_keff = tied.keff
-        self._keff_csr = (Hu + 2.0 * model.K).tocsr()
         # the factor in both sweeps' layouts
         cb = np.asarray(model.factor.ab)
         kd = model.factor.kd
@@ -859,6 +858,7 @@ class BatchedEngine:
         self._rows = rows_b
         self._kd = kd
         keff = newmark_operators(model.M, model.C, model.K, model.coef)[0]
+        self._keff_csr = keff
         band = np.zeros((kd + 1, N))
         for d in range(kd + 1):
             band[kd - d, d:] = keff.diagonal(d)
@@ -1300,7 +1300,8 @@ class BatchedEngine:
         ts_law = dataclasses.replace(ts, k=kd_law)
         U, f, act, FCfull, g, n_it = self._start(ts_law, dk_arm, dk_all)
         V = np.zeros((N, B))
-        KU = np.ascontiguousarray(self._keff_csr @ U)  # K_eff u, carried from step to step
+        # K_eff u, carried from step to step; set on the window's rows whenever it is set
+        KU = np.zeros((N, B))
         Y = U.copy()  # rows never computed keep their static state
         FC = np.ascontiguousarray(2.0 * FCfull[self._frows])
         F = np.zeros((len(self._frows), B))
@@ -1361,7 +1362,8 @@ class BatchedEngine:
                                if (j0, j1) == (0, n) else self._window_factor(j0, j1))
                 bfa, bfb = self._boundary_force(U, 0, n, j0, j1) if self.window else (
                     zeros_kd, zeros_kd)
-                # rows that join the window had K_eff u with their neighbours' old state
+                # afresh on the window's rows: those that join it had K_eff u with their
+                # neighbours' old state
                 KU[j0:j1] = self._keff_csr[j0:j1] @ U
                 dmask = (d_lo >= j0) & (d_hi <= j1)
                 dk = np.ascontiguousarray(dk_all * dmask[:, None])
