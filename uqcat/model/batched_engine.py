@@ -70,6 +70,7 @@ from uqcat.dynamics.coupled import (
     dropper_matrix,
     newmark_operators,
 )
+from uqcat.dynamics.kernels import mass_reach
 from uqcat.dynamics.linearisation import free_index, linearise
 from uqcat.dynamics.offline_online import offline_stage
 
@@ -94,12 +95,12 @@ DEFAULT_BATCH_SIZE = 64
 # numba kernels: every state array is (n_dofs, B), C order, the trials innermost
 # --------------------------------------------------------------------------------------
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _forward_row(acc: np.ndarray, j: int, j0: int, j1: int, kd: int, cb: np.ndarray,
+def _forward_row(acc: np.ndarray, j: int, j0: int, j1: int, kd: int, cols: np.ndarray,
                  Y: np.ndarray, bfa: np.ndarray, bfb: np.ndarray) -> None:  # pragma: no cover
     """Row ``j`` of the forward sweep: ``Y[j] = (acc + bf_j - sum_i R[i, j] Y[i]) / R[j, j]``.
 
     ``acc`` (B,) is the row's right-hand side; the boundary forces ``bfa``, ``bfb`` and
-    the factor ``cb`` are those of :func:`_history_forward`.
+    the factor's columns ``cols`` are those of :func:`_history_forward`.
     """
     B = acc.shape[0]
     if j < j0 + kd:
@@ -113,25 +114,36 @@ def _forward_row(acc: np.ndarray, j: int, j0: int, j1: int, kd: int, cb: np.ndar
     if i0 < j0:
         i0 = j0
     for i in range(i0, j):
-        rij = cb[kd + i - j, jj]
+        rij = cols[jj, kd + i - j]
         for t in range(B):
             acc[t] -= rij * Y[i, t]
-    d = 1.0 / cb[kd, jj]
+    d = 1.0 / cols[jj, kd]
     for t in range(B):
         Y[j, t] = acc[t] * d
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _advance_row(U: np.ndarray, V: np.ndarray, Y: np.ndarray, c: float, i: int
+                 ) -> None:  # pragma: no cover
+    """Average acceleration on row ``i``: ``V = c (Y - U) - V``, ``U = Y`` (``c = 2 / dt``)."""
+    for t in range(U.shape[1]):
+        y = Y[i, t]
+        V[i, t] = c * (y - U[i, t]) - V[i, t]
+        U[i, t] = y
 
 
 @numba.njit(cache=True, fastmath=True)
 def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv: np.ndarray,
                      U: np.ndarray, V: np.ndarray, F: np.ndarray, frow: np.ndarray,
-                     cb: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int,
+                     cols: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int,
                      bfa: np.ndarray, bfb: np.ndarray) -> None:  # pragma: no cover
     """The history product fused with the forward sweep on the rows ``j0:j1``.
 
     ``Y = R^{-T} (Hu U + Hv V + F + bf)`` with ``R^T R = K_eff[j0:j1, j0:j1]``. ``indptr``,
     ``indices`` are the CSR pattern of the history operators and ``hu``, ``hv`` their values
-    on it; ``U``, ``V`` (N, B) the displacements [m] and velocities [m/s]; ``cb`` is
-    LAPACK's upper band of the Cholesky factor, ``cb[kd + i - j, j - j0] = R[i, j]``; ``F``
+    on it; ``U``, ``V`` (N, B) the displacements [m] and velocities [m/s]; ``cols`` holds
+    the Cholesky factor's columns, ``cols[j - j0, kd + i - j] = R[i, j]`` (LAPACK's upper
+    band, transposed so that a column is contiguous); ``F``
     holds the force rows ``frow[j] >= 0`` [N]; ``bfa`` (kd, B) and ``bfb`` (kd, B) the
     boundary forces of the first and the last ``kd`` rows (``-K_eff[W, out] u_out`` of the
     frozen dofs outside the window). ``Y`` (N, B) is written on the rows ``j0:j1``.
@@ -151,15 +163,16 @@ def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv
         if fr >= 0:
             for t in range(B):
                 acc[t] += F[fr, t]
-        _forward_row(acc, j, j0, j1, kd, cb, Y, bfa, bfb)
+        _forward_row(acc, j, j0, j1, kd, cols, Y, bfa, bfb)
 
 
 @numba.njit(cache=True, fastmath=True)
 def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, mu: np.ndarray,
                           mv: np.ndarray, tie_keff: float, KU: np.ndarray, U: np.ndarray,
-                          V: np.ndarray, F: np.ndarray, frow: np.ndarray, cb: np.ndarray,
+                          V: np.ndarray, F: np.ndarray, frow: np.ndarray, cols: np.ndarray,
                           kd: int, Y: np.ndarray, j0: int, j1: int, bfa: np.ndarray,
-                          bfb: np.ndarray) -> None:  # pragma: no cover
+                          bfb: np.ndarray, c2: float, reach: int, advance: bool
+                          ) -> None:  # pragma: no cover
     """:func:`_history_forward` on catenary rows with the history as ``K_eff u`` and ``M``.
 
     On the catenary's rows ``Hu = tie_keff K_eff + tie_mass M`` and ``Hv = a2 M``
@@ -169,10 +182,21 @@ def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, mu: np.ndarray,
     its values times ``tie_mass`` and ``a2``. On return ``KU`` holds, on the rows
     ``j0:j1``, this step's right-hand side ``H [U; V] + F`` (without the boundary forces,
     which stand for the frozen dofs' own part of ``K_eff u``).
+
+    With ``advance``, ``Y`` holds the last step's solution on entry and ``U``, ``V`` the
+    state of the step before: Newmark's advance of the rows ``j0:j1`` to the last step
+    (:func:`_advance_row`, ``c2 = 2 / dt``) is done here, ``reach`` rows ahead of the row
+    whose mass product reads them (``reach``: the farthest column of a row of ``M`` from
+    its diagonal), so that the state arrays are swept once a step, not twice.
     """
     B = U.shape[1]
     acc = np.empty(B)
+    ahead = j0 if advance else j1
     for j in range(j0, j1):
+        stop = min(j + reach + 1, j1)
+        while ahead < stop:
+            _advance_row(U, V, Y, c2, ahead)
+            ahead += 1
         for t in range(B):
             acc[t] = tie_keff * KU[j, t]
         for p in range(m_ptr[j], m_ptr[j + 1]):
@@ -187,7 +211,7 @@ def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, mu: np.ndarray,
                 acc[t] += F[fr, t]
         for t in range(B):
             KU[j, t] = acc[t]
-        _forward_row(acc, j, j0, j1, kd, cb, Y, bfa, bfb)
+        _forward_row(acc, j, j0, j1, kd, cols, Y, bfa, bfb)
 
 
 @numba.njit(cache=True)
@@ -240,16 +264,9 @@ def _backward(rows: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int
 @numba.njit(cache=True, fastmath=True)
 def _advance(U: np.ndarray, V: np.ndarray, Y: np.ndarray, c: float, j0: int, j1: int
              ) -> None:  # pragma: no cover
-    """Average acceleration on rows ``j0:j1``: ``V = c (Y - U) - V``, ``U = Y``.
-
-    ``c = 2 / dt`` [1/s]; ``U``, ``Y`` [m] and ``V`` [m/s] are (N, B), updated in place.
-    """
-    B = U.shape[1]
+    """:func:`_advance_row` on the rows ``j0:j1`` of ``U``, ``Y`` [m] and ``V`` [m/s] (N, B)."""
     for i in range(j0, j1):
-        for t in range(B):
-            y = Y[i, t]
-            V[i, t] = c * (y - U[i, t]) - V[i, t]
-            U[i, t] = y
+        _advance_row(U, V, Y, c, i)
 
 
 @numba.njit(cache=True)
@@ -847,10 +864,12 @@ class BatchedEngine:
         self._mu = tied.mass * m_val
         self._mv = (4.0 / self.dt) * m_val
         self._tie_keff = tied.keff
-        # the factor in both sweeps' layouts
+        self._reach = mass_reach(m_ptr, self._m_ind)
+        # the factor in both sweeps' layouts: its columns for the forward sweep, its rows
+        # for the backward one, each contiguous
         cb = np.asarray(model.factor.ab)
         kd = model.factor.kd
-        self._cbT = np.ascontiguousarray(cb)  # (kd + 1, N)
+        self._cols = np.ascontiguousarray(cb.T)  # cols[j, kd + i - j] = R[i, j]
         rows_b = np.zeros((N, kd + 1))
         for d in range(kd + 1):
             # R[i, i + d] = cb[kd - d, i + d]
@@ -872,7 +891,7 @@ class BatchedEngine:
         for d in range(kd + 1):
             if d < N - n:
                 prow[: N - n - d, d] = pcb[kd - d, d:]
-        self._pant_factor = (np.ascontiguousarray(pcb), prow)
+        self._pant_factor = (np.ascontiguousarray(pcb.T), prow)
         self._hop_steps = max(1, round(self._hop_m / (self.operation.speed * self.dt)))
         self._x_of_row = self._row_positions(fem, model)
         if self.window is not None and np.any(np.diff(self._x_of_row) < -1e-9):
@@ -1230,7 +1249,7 @@ class BatchedEngine:
 
     # --- the computed window ---------------------------------------------------------------
     def _window_factor(self, j0: int, j1: int) -> tuple[np.ndarray, np.ndarray]:
-        """Cholesky factor of ``K_eff[j0:j1, j0:j1]`` in both sweeps' layouts."""
+        """Cholesky factor of ``K_eff[j0:j1, j0:j1]``: its columns and its rows (both sweeps)."""
         kd = self._kd
         ab = self._keff_band[:, j0:j1].copy(order="F")
         for d in range(1, kd + 1):
@@ -1238,13 +1257,12 @@ class BatchedEngine:
         cb, info = lapack.dpbtrf(ab, lower=0)
         if info != 0:  # pragma: no cover - K_eff is positive definite
             raise np.linalg.LinAlgError(f"window factor: dpbtrf info={info}")
-        cb = np.ascontiguousarray(cb)
         n = j1 - j0
         rows = np.zeros((n, kd + 1))
         for d in range(kd + 1):
             if d < n:
                 rows[: n - d, d] = cb[kd - d, d:]
-        return cb, rows
+        return np.ascontiguousarray(cb.T), rows
 
     def _boundary_force(self, U: np.ndarray, j0: int, j1: int, lo: int, hi: int
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -1339,11 +1357,13 @@ class BatchedEngine:
         beta = float(self.system.beta_r)
         kh = float(model.contact_stiffness)
         kd = self._kd
-        pcb, prows = self._pant_factor
+        pcols, prows = self._pant_factor
         zeros_kd = np.zeros((kd, B))
         d_lo, d_hi = lo[dcols], hi[dcols]
         j0 = j1 = -1
-        cbw = rows_w = bfa = bfb = dk = dmask = None
+        cols_w = rows_w = bfa = bfb = dk = dmask = None
+        # Newmark's advance of a step is done in the next step's forward sweep
+        pending = False
         self._n_windows = 0
         self._window_dofs = 0
         for k in range(1, n_steps + 1):
@@ -1355,11 +1375,15 @@ class BatchedEngine:
                 new = (j0, j1)
             if new != (j0, j1):
                 n0_, n1_ = new
+                if pending:  # the last step's advance, before the window moves
+                    _advance(U, V, Y, c2, j0, j1)
+                    _advance(U, V, Y, c2, n, N)
+                    pending = False
                 if j0 >= 0:
                     V[j0:n0_] = 0.0  # rows left behind: frozen
                 j0, j1 = n0_, n1_
-                cbw, rows_w = ((self._cbT[:, :n].copy(), self._rows[:n].copy())
-                               if (j0, j1) == (0, n) else self._window_factor(j0, j1))
+                cols_w, rows_w = ((self._cols[:n], self._rows[:n]) if (j0, j1) == (0, n)
+                                  else self._window_factor(j0, j1))
                 bfa, bfb = self._boundary_force(U, 0, n, j0, j1) if self.window else (
                     zeros_kd, zeros_kd)
                 # afresh on the window's rows: those that join it had K_eff u with their
@@ -1372,10 +1396,12 @@ class BatchedEngine:
             _step_forces(F, self._frow, FC, model.i_up, self.uplift_n, k, widx, w,
                          model.i_head, b_index, b_coef, f, self._corr_rows, g1, g2)
             _tied_history_forward(self._m_ptr, self._m_ind, self._mu, self._mv,
-                                  self._tie_keff, KU, U, V, F, self._frow, cbw, kd, Y, j0,
-                                  j1, bfa, bfb)
+                                  self._tie_keff, KU, U, V, F, self._frow, cols_w, kd, Y, j0,
+                                  j1, bfa, bfb, c2, self._reach, pending)
+            if pending:
+                _advance(U, V, Y, c2, n, N)
             _history_forward(self._indptr, self._indices, self._hu, self._hv, U, V, F,
-                             self._frow, pcb, kd, Y, n, N, zeros_kd, zeros_kd)
+                             self._frow, pcols, kd, Y, n, N, zeros_kd, zeros_kd)
             _backward(rows_w, kd, Y, j0, j1)
             _backward(prows, kd, Y, n, N)
             it = _contact_step(k, Y, model.i_head, widx, w, gap, b_index, b_coef, n0, kd_law,
@@ -1390,7 +1416,6 @@ class BatchedEngine:
                 g1, g2 = g2, g1
                 _correction_forces(Y, U, V, c2, beta, self._arm_idx, dk_arm, b_index, b_coef,
                                    dk, g1)
-            _advance(U, V, Y, c2, j0, j1)
-            _advance(U, V, Y, c2, n, N)
-            _record(k, U, f, sa_index, sa_mask, force, arm_max, slack)
+            pending = True  # U, V <- Y in the next step's forward sweep
+            _record(k, Y, f, sa_index, sa_mask, force, arm_max, slack)
         return SimpleNamespace(force=force, arm_max=arm_max, slack=slack, n_iterations=n_it)
