@@ -14,6 +14,7 @@ Usage::
 
     python benchmarks/lowfi_vs_exact.py [--trials 100] [--n-spans 20] [--seed 2024]
         [--batch-size 64] [--statics newton] [--window none] [--no-corrections]
+        [--element-length M] [--dt S]
         [--exact-store FILE ...] [--timed 4] [--exact-only [--reverse]]
 """
 
@@ -119,20 +120,25 @@ def _read_store(store: Path, X: np.ndarray):
 
 
 def batched_side(n_spans: int, X: np.ndarray, *, batch_size: int, statics: str,
-                 corrections: bool, window) -> dict:
+                 corrections: bool, window, element_length: float | None = None,
+                 dt: float = 1e-3) -> dict:
+    """The batched engine on the same installed catenaries (with ``element_length`` [m],
+    on a mesh of its own, and a step of ``dt`` [s]); outputs and costs."""
     from threadpoolctl import threadpool_limits
 
     from uqcat.model.batched_engine import BatchedEngine
     from uqcat.model.simulation import nominal_state
 
     cat, panto = load(n_spans)
+    if element_length is not None:
+        cat = vary(cat, element_length=element_length)
     space = error_space(cat, ERRORS)
     nominal_state(cat)  # the nominal form-finding, as on the exact side (not counted)
     with threadpool_limits(limits=1):
         t0, c0 = time.perf_counter(), time.process_time()
         engine = BatchedEngine.build(cat, panto, speed_kmh=SPEED_KMH, uplift_n=UPLIFT_N,
                                      statics=statics, corrections=corrections,
-                                     batch_size=batch_size, window_spans=window)
+                                     batch_size=batch_size, window_spans=window, dt=dt)
         if statics != "exact":
             engine.static_states([space.deviations(X[0])])  # the sensitivities, in set-up
         setup_wall, setup_cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -153,6 +159,9 @@ def main() -> None:
     ap.add_argument("--window", default="none",
                     help="spans behind,ahead (e.g. 3,2); \"none\" (the default) for all")
     ap.add_argument("--no-corrections", action="store_true")
+    ap.add_argument("--element-length", type=float, default=None,
+                    help="the batched side's element length [m] (the model file's if omitted)")
+    ap.add_argument("--dt", type=float, default=1e-3, help="the batched side's time step [s]")
     ap.add_argument("--save", type=Path, default=None, help="write both samples to this .npz")
     ap.add_argument("--exact-store", type=Path, default=None, nargs="+",
                     help="keep the exact trials here (.npz); a rerun computes only the missing "
@@ -169,7 +178,8 @@ def main() -> None:
     X = design(cat, args.trials, args.seed)
     print(f"{args.trials} installed catenaries of scenario (d), {args.n_spans} spans, "
           f"seed {args.seed}; batched: batch {args.batch_size}, statics {args.statics!r}, "
-          f"corrections {not args.no_corrections}, window {args.window} spans", flush=True)
+          f"corrections {not args.no_corrections}, window {args.window} spans, elements "
+          f"{args.element_length or 'of the model file'} m, step {args.dt} s", flush=True)
     if args.exact_only:
         if not args.exact_store:
             raise SystemExit("--exact-only needs --exact-store")
@@ -191,7 +201,8 @@ def main() -> None:
         fut = pool.submit(exact_side, args.n_spans, X, todo, None)
         window = None if args.window == "none" else tuple(map(float, args.window.split(",")))
         b = batched_side(args.n_spans, X, batch_size=args.batch_size, statics=args.statics,
-                         corrections=not args.no_corrections, window=window)
+                         corrections=not args.no_corrections, window=window,
+                         element_length=args.element_length, dt=args.dt)
         print(f"  batched side done after {time.perf_counter() - t0:.0f} s", flush=True)
         e = fut.result()
     print(f"both sides done after {time.perf_counter() - t0:.0f} s\n")

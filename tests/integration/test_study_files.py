@@ -226,6 +226,9 @@ BROKEN = [
     ("mf-batched-spacing", "c", "support_height = 0.02", "support_height = 0.02\n"
      "dropper_spacing = 0.02\n[analysis.multifidelity.models.b]\nkind = \"batched\"",
      "analysis.multifidelity.models.b.kind: 'batched' keeps the nominal mesh"),
+    ("mf-batched-mesh", "c", "trials = 20", "trials = 20\n[analysis.multifidelity.models.b]\n"
+     'kind = "batched"\nelement_length_m = -1.2', "analysis.multifidelity.models.b."
+     "element_length_m: "),
     # the model tables of Monte Carlo and Sobol' studies are read by one helper: both paths
     ("mf-bad-model-name", "a", "trials = 20", "trials = 20\n"
      '[analysis.multifidelity.models."lo w"]\nc = 1', "analysis.multifidelity.models.lo w: "
@@ -303,3 +306,26 @@ def test_multifidelity_runs_and_cost(tmp_path):
         from uqcat.study import with_trials
 
         with_trials(study, 300)
+
+
+def test_a_batched_model_on_a_mesh_and_step_of_its_own(tmp_path):
+    from uqcat.study.cost import BATCHED_COST_RATIO
+    from uqcat.study.multifidelity import build_low
+
+    text = GOOD_CATENARY.replace("trials = 20", "trials = 20\n"
+                                 "[analysis.multifidelity.models.bc]\nkind = \"batched\"\n"
+                                 "trials = 200\nelement_length_m = 1.2\ndt_s = 2e-3\n"
+                                 "[analysis.multifidelity.models.b]\nkind = \"batched\"")
+    study = load_study(write(tmp_path, text))
+    models = study.analysis.multifidelity["models"]
+    assert models["bc"] == {"kind": "batched", "trials": 200, "element_length_m": 1.2,
+                            "dt_s": 2e-3}
+    assert models["b"] == {"kind": "batched", "trials": None}  # the study's own mesh and step
+    low = build_low(study, study.points[0], "bc")
+    high = study.build_model(study.points[0])
+    assert low.solver == "batched" and low.dt == 2e-3 and high.dt == 1e-3
+    assert low.catenary.element_length == 1.2 and high.catenary.element_length == 0.6
+    assert build_low(study, study.points[0], "b").catenary == high.catenary
+    cost = estimate_cost(study, workers=1)
+    assert cost.weights["mflo-bc"] == pytest.approx(BATCHED_COST_RATIO * 0.25)
+    assert cost.weights["mflo-b"] == pytest.approx(BATCHED_COST_RATIO)

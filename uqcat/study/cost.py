@@ -100,18 +100,17 @@ def low_cost_ratio(study: Study, name: str) -> float:
     For the model ``name`` of ``[analysis.multifidelity]``: a coarse catenary in proportion to the
     number of elements and of time steps (measured on the benchmark: 0.30 for 1.2 m and 2 ms
     against 0.6 m and 1 ms, where this gives 0.25); the batched engine by
-    :data:`BATCHED_COST_RATIO`; an analytic model by its ``sleep_s``
+    :data:`BATCHED_COST_RATIO`, times the same proportion on a mesh or step of its own; an
+    analytic model by its ``sleep_s``
     against the study model's (1 when neither sleeps).
     """
     spec = study.analysis.multifidelity["models"][name]  # type: ignore[index]
-    ratio = 1.0
-    if spec["kind"] == "coarse":
-        if spec["element_length_m"] is not None:
+    ratio = BATCHED_COST_RATIO if spec["kind"] == "batched" else 1.0
+    if spec["kind"] in ("coarse", "batched"):
+        if spec.get("element_length_m") is not None:
             ratio *= study.catenary_at(study.points[0]).element_length / spec["element_length_m"]
-        if spec["dt_s"] is not None:
+        if spec.get("dt_s") is not None:
             ratio *= study.model.dt_s / spec["dt_s"]
-    elif spec["kind"] == "batched":
-        ratio = BATCHED_COST_RATIO
     elif spec["kind"] == "analytic" and study.model.sleep_s > 0:
         ratio = max(spec["sleep_s"], 1e-6) / study.model.sleep_s
     return ratio

@@ -56,9 +56,10 @@ def _build_batched(study: Any, point: Any, settings: Mapping[str, Any]) -> Any:
 
     :mod:`uqcat.model.batched_engine`: the same installed catenaries, every trial's exact
     static state and contact problem, one factorised nominal operator for a batch of trials.
+    With ``element_length_m`` and/or ``dt_s``, on that mesh and step (the coarse model's
+    settings, :func:`_build_coarse`).
     """
-    high = study.build_model(point)
-    return dataclasses.replace(high, solver="batched")
+    return dataclasses.replace(_build_coarse(study, point, settings), solver="batched")
 
 
 #: kind -> (builder, whether it applies to catenary studies)
@@ -199,7 +200,8 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
             if mk == "coarse":
                 models[name] = _parse_coarse(m, trials, flat=False)
             elif mk == "batched":
-                models[name] = {"kind": "batched", "trials": _trials(m, trials)}
+                models[name] = {"kind": "batched", "trials": _trials(m, trials),
+                                **_mesh_settings(m)}
                 m.used.add("kind")
                 m.finish()
             else:
@@ -283,12 +285,9 @@ def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
         mt.used.add(name)
     n_lo = m.integer("samples", minimum=samples)
     if mk == "coarse":
-        spec: dict[str, Any] = {"kind": "coarse"}
-        for key in ("element_length_m", "dt_s"):
-            spec[key] = m.number(key, positive=True) if key in m.data else None
-            m.used.add(key)
+        spec: dict[str, Any] = {"kind": "coarse", **_mesh_settings(m, always=True)}
     elif mk == "batched":
-        spec = {"kind": "batched"}
+        spec = {"kind": "batched", **_mesh_settings(m)}
     else:
         m.used.add("samples")
         spec = _parse_analytic(m, 0, kind, model_params, skip=("samples",), finish=False)
@@ -345,12 +344,26 @@ def _parse_coarse(t: Any, trials: int, *, flat: bool) -> dict[str, Any]:
     if flat and n is None:
         raise t.error("trials", "missing (the coarse trials in all, M)")
     out["trials"] = n
-    for key in ("element_length_m", "dt_s"):
-        out[key] = t.number(key, positive=True) if key in t.data else None
-        t.used.add(key)
+    out.update(_mesh_settings(t, always=True))
     if not flat:
         t.finish()
         _check_coarse(t, out)
+    return out
+
+
+def _mesh_settings(t: Any, *, always: bool = False) -> dict[str, float | None]:
+    """``element_length_m`` [m] and ``dt_s`` [s] of a model table, each positive.
+
+    A coarse model stores both (None where not given); the batched engine only those given,
+    so that the definition of a study without them is what it was before they existed.
+    """
+    out: dict[str, float | None] = {}
+    for key in ("element_length_m", "dt_s"):
+        if key in t.data:
+            out[key] = t.number(key, positive=True)
+        elif always:
+            out[key] = None
+        t.used.add(key)
     return out
 
 
