@@ -16,7 +16,10 @@ across a batch of trials what the exact solver redoes for every one of them:
   kernels below): the factor and the history operator are read once for ``B`` trials. The
   history of the catenary's rows is ``K_eff u``, carried from the last step, and one
   product of the mass matrix (:class:`uqcat.dynamics.coupled.TiedHistory`), as in the
-  exact solver's loop: 6 entries a row instead of 24.
+  exact solver's loop: 6 entries a row instead of 24. The state is carried as ``u`` and
+  ``z = tie_mass u + a2 v`` (the one vector the mass product reads; the velocities
+  follow from the two where the operator corrections need them), and Newmark's advance
+  runs inside the next step's forward sweep, so each state array is swept once a step.
 
 What stays per trial:
 
@@ -110,25 +113,47 @@ def _forward_row(acc: np.ndarray, j: int, j0: int, j1: int, kd: int, cols: np.nd
         for t in range(B):
             acc[t] += bfb[j - (j1 - kd), t]
     jj = j - j0
-    i0 = j - kd
-    if i0 < j0:
-        i0 = j0
-    for i in range(i0, j):
-        rij = cols[jj, kd + i - j]
+    i = j - kd
+    if i < j0:
+        i = j0
+    o = kd - j  # cols[jj, o + i] = R[i, j]
+    while i + 4 <= j:
+        _subtract4(acc, Y, i, cols[jj, o + i], cols[jj, o + i + 1], cols[jj, o + i + 2],
+                   cols[jj, o + i + 3])
+        i += 4
+    for q in range(i, j):
+        rij = cols[jj, o + q]
         for t in range(B):
-            acc[t] -= rij * Y[i, t]
+            acc[t] -= rij * Y[q, t]
     d = 1.0 / cols[jj, kd]
     for t in range(B):
         Y[j, t] = acc[t] * d
 
 
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _advance_row(U: np.ndarray, V: np.ndarray, Y: np.ndarray, c: float, i: int
+def _subtract4(acc: np.ndarray, Y: np.ndarray, i: int, r0: float, r1: float, r2: float,
+               r3: float) -> None:  # pragma: no cover
+    """``acc -= r0 Y[i] + r1 Y[i + 1] + r2 Y[i + 2] + r3 Y[i + 3]``, rows of ``Y`` (N, B).
+
+    Four rows in one pass over ``acc``: a batch's accumulator lives in memory, and a
+    sweep that updates it once a row of the factor spends its time storing it.
+    """
+    for t in range(acc.shape[0]):
+        acc[t] -= (r0 * Y[i, t] + r1 * Y[i + 1, t]) + (r2 * Y[i + 2, t] + r3 * Y[i + 3, t])
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _advance_row(U: np.ndarray, Z: np.ndarray, Y: np.ndarray, zy: float, zu: float, i: int
                  ) -> None:  # pragma: no cover
-    """Average acceleration on row ``i``: ``V = c (Y - U) - V``, ``U = Y`` (``c = 2 / dt``)."""
+    """Average acceleration on row ``i``, carried as ``Z = tie_mass U + a2 V``.
+
+    Newmark's ``V' = (2 / dt) (Y - U) - V`` and ``U' = Y`` give
+    ``Z' = zy Y + zu U - Z`` with ``zy = tie_mass + a2 (2 / dt)`` and
+    ``zu = tie_mass - a2 (2 / dt)`` (:meth:`BatchedEngine._z_coefficients`).
+    """
     for t in range(U.shape[1]):
         y = Y[i, t]
-        V[i, t] = c * (y - U[i, t]) - V[i, t]
+        Z[i, t] = zy * y + zu * U[i, t] - Z[i, t]
         U[i, t] = y
 
 
@@ -141,7 +166,9 @@ def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv
 
     ``Y = R^{-T} (Hu U + Hv V + F + bf)`` with ``R^T R = K_eff[j0:j1, j0:j1]``. ``indptr``,
     ``indices`` are the CSR pattern of the history operators and ``hu``, ``hv`` their values
-    on it; ``U``, ``V`` (N, B) the displacements [m] and velocities [m/s]; ``cols`` holds
+    on it; ``U``, ``V`` (N, B) the displacements [m] and velocities [m/s] (or, as the engine
+    calls it, ``Z = tie_mass U + a2 V`` [N] in place of ``V``, with ``hu``, ``hv`` those of
+    ``H`` in that form, :meth:`BatchedEngine._z_coefficients`); ``cols`` holds
     the Cholesky factor's columns, ``cols[j - j0, kd + i - j] = R[i, j]`` (LAPACK's upper
     band, transposed so that a column is contiguous); ``F``
     holds the force rows ``frow[j] >= 0`` [N]; ``bfa`` (kd, B) and ``bfb`` (kd, B) the
@@ -167,25 +194,26 @@ def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv
 
 
 @numba.njit(cache=True, fastmath=True)
-def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, mu: np.ndarray,
-                          mv: np.ndarray, tie_keff: float, KU: np.ndarray, U: np.ndarray,
-                          V: np.ndarray, F: np.ndarray, frow: np.ndarray, cols: np.ndarray,
-                          kd: int, Y: np.ndarray, j0: int, j1: int, bfa: np.ndarray,
-                          bfb: np.ndarray, c2: float, reach: int, advance: bool
+def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, m_val: np.ndarray,
+                          tie_keff: float, KU: np.ndarray, U: np.ndarray, Z: np.ndarray,
+                          F: np.ndarray, frow: np.ndarray, cols: np.ndarray, kd: int,
+                          Y: np.ndarray, j0: int, j1: int, bfa: np.ndarray, bfb: np.ndarray,
+                          zy: float, zu: float, reach: int, advance: bool
                           ) -> None:  # pragma: no cover
     """:func:`_history_forward` on catenary rows with the history as ``K_eff u`` and ``M``.
 
     On the catenary's rows ``Hu = tie_keff K_eff + tie_mass M`` and ``Hv = a2 M``
     (:class:`uqcat.dynamics.coupled.TiedHistory`), so that the history is ``tie_keff KU
-    + M (tie_mass U + a2 V)`` with ``KU = K_eff U`` (N, B) carried from the last step:
-    ``m_ptr``, ``m_ind`` are the CSR pattern of ``M``'s catenary rows, ``mu`` and ``mv``
-    its values times ``tie_mass`` and ``a2``. On return ``KU`` holds, on the rows
-    ``j0:j1``, this step's right-hand side ``H [U; V] + F`` (without the boundary forces,
-    which stand for the frozen dofs' own part of ``K_eff u``).
+    + M Z`` with ``KU = K_eff U`` (N, B) carried from the last step and the state carried
+    as ``Z = tie_mass U + a2 V`` (N, B) instead of the velocities: ``m_ptr``, ``m_ind``,
+    ``m_val`` are the CSR arrays of ``M``'s catenary rows, one product of 6 entries a row.
+    On return ``KU`` holds, on the rows ``j0:j1``, this step's right-hand side
+    ``H [U; V] + F`` (without the boundary forces, which stand for the frozen dofs' own
+    part of ``K_eff u``).
 
-    With ``advance``, ``Y`` holds the last step's solution on entry and ``U``, ``V`` the
+    With ``advance``, ``Y`` holds the last step's solution on entry and ``U``, ``Z`` the
     state of the step before: Newmark's advance of the rows ``j0:j1`` to the last step
-    (:func:`_advance_row`, ``c2 = 2 / dt``) is done here, ``reach`` rows ahead of the row
+    (:func:`_advance_row`, ``zy``, ``zu``) is done here, ``reach`` rows ahead of the row
     whose mass product reads them (``reach``: the farthest column of a row of ``M`` from
     its diagonal), so that the state arrays are swept once a step, not twice.
     """
@@ -195,16 +223,15 @@ def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, mu: np.ndarray,
     for j in range(j0, j1):
         stop = min(j + reach + 1, j1)
         while ahead < stop:
-            _advance_row(U, V, Y, c2, ahead)
+            _advance_row(U, Z, Y, zy, zu, ahead)
             ahead += 1
         for t in range(B):
             acc[t] = tie_keff * KU[j, t]
         for p in range(m_ptr[j], m_ptr[j + 1]):
             c = m_ind[p]
-            a = mu[p]
-            b = mv[p]
+            a = m_val[p]
             for t in range(B):
-                acc[t] += a * U[c, t] + b * V[c, t]
+                acc[t] += a * Z[c, t]
         fr = frow[j]
         if fr >= 0:
             for t in range(B):
@@ -252,21 +279,26 @@ def _backward(rows: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int
         dmax = j1 - 1 - i
         if dmax > kd:
             dmax = kd
-        for d in range(1, dmax + 1):
-            r = rows[ii, d]
+        d = 1
+        while d + 3 <= dmax:
+            _subtract4(acc, Y, i + d, rows[ii, d], rows[ii, d + 1], rows[ii, d + 2],
+                       rows[ii, d + 3])
+            d += 4
+        for e in range(d, dmax + 1):
+            r = rows[ii, e]
             for t in range(B):
-                acc[t] -= r * Y[i + d, t]
+                acc[t] -= r * Y[i + e, t]
         inv = 1.0 / rows[ii, 0]
         for t in range(B):
             Y[i, t] = acc[t] * inv
 
 
 @numba.njit(cache=True, fastmath=True)
-def _advance(U: np.ndarray, V: np.ndarray, Y: np.ndarray, c: float, j0: int, j1: int
-             ) -> None:  # pragma: no cover
-    """:func:`_advance_row` on the rows ``j0:j1`` of ``U``, ``Y`` [m] and ``V`` [m/s] (N, B)."""
+def _advance(U: np.ndarray, Z: np.ndarray, Y: np.ndarray, zy: float, zu: float, j0: int,
+             j1: int) -> None:  # pragma: no cover
+    """:func:`_advance_row` on the rows ``j0:j1`` of ``U``, ``Y`` [m] and ``Z`` [N] (N, B)."""
     for i in range(j0, j1):
-        _advance_row(U, V, Y, c, i)
+        _advance_row(U, Z, Y, zy, zu, i)
 
 
 @numba.njit(cache=True)
@@ -466,14 +498,16 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
 
 
 @numba.njit(cache=True)
-def _correction_forces(Y: np.ndarray, U: np.ndarray, V: np.ndarray,  # pragma: no cover
-                       c2dt: float, beta: float, arm_idx: np.ndarray, arm_dk: np.ndarray,
+def _correction_forces(Y: np.ndarray, U: np.ndarray, Z: np.ndarray,  # pragma: no cover
+                       c2dt: float, beta: float, tie_mass: float, a2: float,
+                       arm_idx: np.ndarray, arm_dk: np.ndarray,
                        b_index: np.ndarray, b_coef: np.ndarray, dk: np.ndarray,
                        g: np.ndarray) -> None:
     """Operator correction ``g = -dK (u + beta v)`` at the new state ``Y``.
 
     ``u = Y`` [m] and ``v = c2dt (Y - U) - V`` [m/s] the velocity it implies, before the
-    advance (``c2dt = 2 / dt`` [1/s], ``beta`` the Rayleigh ``beta_r`` [s]). ``dK`` is the
+    advance (``c2dt = 2 / dt`` [1/s], ``beta`` the Rayleigh ``beta_r`` [s]), with the last
+    velocities ``V = (Z - tie_mass U) / a2`` from the carried state. ``dK`` is the
     steady-arm blocks ``arm_dk`` (n_sa, 3, 3, B) [N/m] on the rows ``arm_idx`` and the
     droppers' rank-one terms ``dk b_j b_j^T`` (``dk`` (n_d, B) [N/m]). ``g`` (N, B) [N] is
     zeroed and written on those rows only.
@@ -503,7 +537,8 @@ def _correction_forces(Y: np.ndarray, U: np.ndarray, V: np.ndarray,  # pragma: n
                 if rj < 0:
                     continue
                 for t in range(B):
-                    uu = Y[rj, t] + beta * (c2dt * (Y[rj, t] - U[rj, t]) - V[rj, t])
+                    vv = (Z[rj, t] - tie_mass * U[rj, t]) / a2
+                    uu = Y[rj, t] + beta * (c2dt * (Y[rj, t] - U[rj, t]) - vv)
                     g[ri, t] -= arm_dk[a, i, j, t] * uu
     for d in range(nd):
         for t in range(B):
@@ -512,7 +547,8 @@ def _correction_forces(Y: np.ndarray, U: np.ndarray, V: np.ndarray,  # pragma: n
             acc = 0.0
             for c in range(6):
                 r = b_index[d, c]
-                uu = Y[r, t] + beta * (c2dt * (Y[r, t] - U[r, t]) - V[r, t])
+                vv = (Z[r, t] - tie_mass * U[r, t]) / a2
+                uu = Y[r, t] + beta * (c2dt * (Y[r, t] - U[r, t]) - vv)
                 acc += b_coef[d, c] * uu
             acc *= dk[d, t]
             for c in range(6):
@@ -855,14 +891,17 @@ class BatchedEngine:
         rows = np.repeat(np.arange(N), np.diff(P.indptr))
         self._indptr = P.indptr.astype(np.int64)
         self._indices = P.indices.astype(np.int64)
-        self._hu = np.asarray(Hu[rows, P.indices]).ravel()
-        self._hv = np.asarray(Hv[rows, P.indices]).ravel()
-        # the catenary's rows as K_eff u and one mass product (TiedHistory)
+        # the catenary's rows as K_eff u and one mass product (TiedHistory), the state
+        # carried as U and Z = tie_mass U + a2 V, so that H's rows read Z with the factors
+        # Hu - (tie_mass / a2) Hv and Hv / a2
         tied = model.tied_history
+        self._tie_mass, self._a2 = tied.mass, 4.0 / self.dt
+        hu = np.asarray(Hu[rows, P.indices]).ravel()
+        hv = np.asarray(Hv[rows, P.indices]).ravel()
+        self._hu = hu - (self._tie_mass / self._a2) * hv
+        self._hv = hv / self._a2
         m_ptr, m_ind, m_val = tied.m_csr
-        self._m_ptr, self._m_ind = m_ptr, m_ind.astype(np.int64)
-        self._mu = tied.mass * m_val
-        self._mv = (4.0 / self.dt) * m_val
+        self._m_ptr, self._m_ind, self._m_val = m_ptr, m_ind.astype(np.int64), m_val
         self._tie_keff = tied.keff
         self._reach = mass_reach(m_ptr, self._m_ind)
         # the factor in both sweeps' layouts: its columns for the forward sweep, its rows
@@ -920,6 +959,15 @@ class BatchedEngine:
         corr = np.concatenate([model.b_index.ravel(), self._arm_idx[self._arm_idx >= 0].ravel()])
         self._corr_rows = np.unique(corr).astype(np.int64)
         self.setup_s = time.perf_counter() - t0
+
+    def _z_coefficients(self) -> tuple[float, float]:
+        """``(zy, zu)`` of Newmark's advance on ``Z = tie_mass U + a2 V`` (:func:`_advance_row`).
+
+        ``zy = tie_mass + a2 (2 / dt)`` and ``zu = tie_mass - a2 (2 / dt)`` [N/m], with
+        ``tie_mass`` of :class:`uqcat.dynamics.coupled.TiedHistory` and ``a2 = 4 / dt``.
+        """
+        c2 = 2.0 / self.dt
+        return self._tie_mass + self._a2 * c2, self._tie_mass - self._a2 * c2
 
     def _row_positions(self, fem: FEModel, model: CoupledModel) -> np.ndarray:
         """Position along the track [m] of the node of each permuted catenary row."""
@@ -1211,10 +1259,10 @@ class BatchedEngine:
             U[:, t] = uF
             for j in active:
                 U[:, t] += f[j] * ke(j)
-        V = np.zeros((N, B))
         g = np.zeros((N, B))
-        _correction_forces(U, U, V, 0.0, 0.0, self._arm_idx, dk_arm, model.b_index,
-                           model.b_coef, dk, g)
+        # at rest: u = U, no velocity term (beta = 0)
+        _correction_forces(U, U, np.zeros((N, B)), 0.0, 0.0, 0.0, 1.0, self._arm_idx, dk_arm,
+                           model.b_index, model.b_coef, dk, g)
         return U, forces, act, FC, g, n_it
 
     def _trial_static_factor(self, dk_arm: np.ndarray, dk: np.ndarray) -> np.ndarray:
@@ -1317,7 +1365,9 @@ class BatchedEngine:
                                       else np.repeat(self._dropper_k0[:, None], B, axis=1))
         ts_law = dataclasses.replace(ts, k=kd_law)
         U, f, act, FCfull, g, n_it = self._start(ts_law, dk_arm, dk_all)
-        V = np.zeros((N, B))
+        tm, a2 = self._tie_mass, self._a2
+        zy, zu = self._z_coefficients()
+        Z = tm * U  # tie_mass U + a2 V, at rest
         # K_eff u, carried from step to step; set on the window's rows whenever it is set
         KU = np.zeros((N, B))
         Y = U.copy()  # rows never computed keep their static state
@@ -1376,11 +1426,11 @@ class BatchedEngine:
             if new != (j0, j1):
                 n0_, n1_ = new
                 if pending:  # the last step's advance, before the window moves
-                    _advance(U, V, Y, c2, j0, j1)
-                    _advance(U, V, Y, c2, n, N)
+                    _advance(U, Z, Y, zy, zu, j0, j1)
+                    _advance(U, Z, Y, zy, zu, n, N)
                     pending = False
                 if j0 >= 0:
-                    V[j0:n0_] = 0.0  # rows left behind: frozen
+                    Z[j0:n0_] = tm * U[j0:n0_]  # rows left behind: frozen, V = 0
                 j0, j1 = n0_, n1_
                 cols_w, rows_w = ((self._cols[:n], self._rows[:n]) if (j0, j1) == (0, n)
                                   else self._window_factor(j0, j1))
@@ -1395,12 +1445,12 @@ class BatchedEngine:
             self._window_dofs += j1 - j0
             _step_forces(F, self._frow, FC, model.i_up, self.uplift_n, k, widx, w,
                          model.i_head, b_index, b_coef, f, self._corr_rows, g1, g2)
-            _tied_history_forward(self._m_ptr, self._m_ind, self._mu, self._mv,
-                                  self._tie_keff, KU, U, V, F, self._frow, cols_w, kd, Y, j0,
-                                  j1, bfa, bfb, c2, self._reach, pending)
+            _tied_history_forward(self._m_ptr, self._m_ind, self._m_val, self._tie_keff, KU,
+                                  U, Z, F, self._frow, cols_w, kd, Y, j0, j1, bfa, bfb, zy, zu,
+                                  self._reach, pending)
             if pending:
-                _advance(U, V, Y, c2, n, N)
-            _history_forward(self._indptr, self._indices, self._hu, self._hv, U, V, F,
+                _advance(U, Z, Y, zy, zu, n, N)
+            _history_forward(self._indptr, self._indices, self._hu, self._hv, U, Z, F,
                              self._frow, pcols, kd, Y, n, N, zeros_kd, zeros_kd)
             _backward(rows_w, kd, Y, j0, j1)
             _backward(prows, kd, Y, n, N)
@@ -1414,8 +1464,8 @@ class BatchedEngine:
             _carry_loads(KU, k, f, widx, w, wire_cols, model.i_head, b_index, b_coef)
             if self.corrections:
                 g1, g2 = g2, g1
-                _correction_forces(Y, U, V, c2, beta, self._arm_idx, dk_arm, b_index, b_coef,
-                                   dk, g1)
-            pending = True  # U, V <- Y in the next step's forward sweep
+                _correction_forces(Y, U, Z, c2, beta, tm, a2, self._arm_idx, dk_arm, b_index,
+                                   b_coef, dk, g1)
+            pending = True  # U, Z <- Y in the next step's forward sweep
             _record(k, Y, f, sa_index, sa_mask, force, arm_max, slack)
         return SimpleNamespace(force=force, arm_max=arm_max, slack=slack, n_iterations=n_it)
