@@ -212,11 +212,13 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
     # multifidelity estimates -------------------------------------------------------------
     if any("multifidelity" in p["outputs"][n] for p in points for n in names):
         mf_cfg = st["analysis"].get("multifidelity") or {}
+        kinds = {"batched": "batched engine", "coarse": "coarse catenary"}
         described = "; ".join(
             f"{html.escape(name)}: " + ", ".join(
-                f"{k} = {v:g}" if isinstance(v, int | float) else f"{k} = {v}"
-                for k, v in spec.items() if k not in ("kind", "params"))
-            + "".join(f", {k} = {v}" for k, v in (spec.get("params") or {}).items())
+                [html.escape(kinds.get(spec.get("kind", ""), str(spec.get("kind", "model"))))]
+                + [f"{k} = {v:g}" if isinstance(v, int | float) else f"{k} = {v}"
+                   for k, v in spec.items() if k not in ("kind", "params") and v is not None]
+                + [f"{k} = {v}" for k, v in (spec.get("params") or {}).items()])
             for name, spec in (mf_cfg.get("models") or {}).items())
         body.append("<h2>Multifidelity estimates</h2><p>Low-fidelity models "
                     f"({described}) on the same inputs as control variates "
