@@ -133,6 +133,8 @@ def batched_side(n_spans: int, X: np.ndarray, *, batch_size: int, statics: str,
     if element_length is not None:
         cat = vary(cat, element_length=element_length)
     space = error_space(cat, ERRORS)
+    if space.names != error_space(load(n_spans)[0], ERRORS).names:
+        raise SystemExit(f"--element-length {element_length}: the mesh changes the error space")
     nominal_state(cat)  # the nominal form-finding, as on the exact side (not counted)
     with threadpool_limits(limits=1):
         t0, c0 = time.perf_counter(), time.process_time()

@@ -499,7 +499,7 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
 
 @numba.njit(cache=True)
 def _correction_forces(Y: np.ndarray, U: np.ndarray, Z: np.ndarray,  # pragma: no cover
-                       c2dt: float, beta: float, tie_mass: float, a2: float,
+                       c2dt: float, beta: float, tie_mass: float, inv_a2: float,
                        arm_idx: np.ndarray, arm_dk: np.ndarray,
                        b_index: np.ndarray, b_coef: np.ndarray, dk: np.ndarray,
                        g: np.ndarray) -> None:
@@ -507,7 +507,8 @@ def _correction_forces(Y: np.ndarray, U: np.ndarray, Z: np.ndarray,  # pragma: n
 
     ``u = Y`` [m] and ``v = c2dt (Y - U) - V`` [m/s] the velocity it implies, before the
     advance (``c2dt = 2 / dt`` [1/s], ``beta`` the Rayleigh ``beta_r`` [s]), with the last
-    velocities ``V = (Z - tie_mass U) / a2`` from the carried state. ``dK`` is the
+    velocities ``V = (Z - tie_mass U) inv_a2`` from the carried state (``inv_a2 =
+    dt / 4``). ``dK`` is the
     steady-arm blocks ``arm_dk`` (n_sa, 3, 3, B) [N/m] on the rows ``arm_idx`` and the
     droppers' rank-one terms ``dk b_j b_j^T`` (``dk`` (n_d, B) [N/m]). ``g`` (N, B) [N] is
     zeroed and written on those rows only.
@@ -537,7 +538,7 @@ def _correction_forces(Y: np.ndarray, U: np.ndarray, Z: np.ndarray,  # pragma: n
                 if rj < 0:
                     continue
                 for t in range(B):
-                    vv = (Z[rj, t] - tie_mass * U[rj, t]) / a2
+                    vv = (Z[rj, t] - tie_mass * U[rj, t]) * inv_a2
                     uu = Y[rj, t] + beta * (c2dt * (Y[rj, t] - U[rj, t]) - vv)
                     g[ri, t] -= arm_dk[a, i, j, t] * uu
     for d in range(nd):
@@ -547,7 +548,7 @@ def _correction_forces(Y: np.ndarray, U: np.ndarray, Z: np.ndarray,  # pragma: n
             acc = 0.0
             for c in range(6):
                 r = b_index[d, c]
-                vv = (Z[r, t] - tie_mass * U[r, t]) / a2
+                vv = (Z[r, t] - tie_mass * U[r, t]) * inv_a2
                 uu = Y[r, t] + beta * (c2dt * (Y[r, t] - U[r, t]) - vv)
                 acc += b_coef[d, c] * uu
             acc *= dk[d, t]
@@ -1464,8 +1465,8 @@ class BatchedEngine:
             _carry_loads(KU, k, f, widx, w, wire_cols, model.i_head, b_index, b_coef)
             if self.corrections:
                 g1, g2 = g2, g1
-                _correction_forces(Y, U, Z, c2, beta, tm, a2, self._arm_idx, dk_arm, b_index,
-                                   b_coef, dk, g1)
+                _correction_forces(Y, U, Z, c2, beta, tm, 1.0 / a2, self._arm_idx, dk_arm,
+                                   b_index, b_coef, dk, g1)
             pending = True  # U, Z <- Y in the next step's forward sweep
             _record(k, Y, f, sa_index, sa_mask, force, arm_max, slack)
         return SimpleNamespace(force=force, arm_max=arm_max, slack=slack, n_iterations=n_it)
