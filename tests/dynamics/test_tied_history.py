@@ -8,7 +8,7 @@ from small_systems import two_wire_catenary
 
 from uqcat.dynamics import Pantograph
 from uqcat.dynamics.coupled import build_coupled
-from uqcat.dynamics.kernels import EnvelopeFactor, envelope_backward, history_forward
+from uqcat.dynamics.kernels import BlockFactor, block_backward, history_forward
 
 
 def model_of(cat):
@@ -24,12 +24,12 @@ def test_one_step_equals_the_full_history_product():
     state = rng.standard_normal(2 * N)
     extra = rng.standard_normal(N)
     r = model.keff_product(state[:N])
-    U = EnvelopeFactor.from_band(model.factor.ab)
+    U = BlockFactor.from_band(model.factor.ab)
     y = np.empty(N)
     history_forward(*tied.m_csr, *tied.tail_csr, tied.keff, tied.mass, model.coef.dt,
-                    tied.reach, False, state.copy(), r, extra, U.cptr, U.first, U.cvals,
-                    U.dinv, y)
-    envelope_backward(U.rptr, U.last, U.rvals, U.dinv, y)
+                    tied.reach, False, state.copy(), r, extra, U.start, U.lo, U.fptr, U.fwd, U.inv,
+                    y)
+    block_backward(U.start, U.hi, U.bptr, U.bwd, U.inv, y)
     rhs = model.H @ state + extra
     # r is the step's right-hand side, and y its solution
     assert np.max(np.abs(r - rhs)) <= 1e-13 * np.max(np.abs(rhs))
@@ -46,11 +46,11 @@ def test_the_advance_fused_with_the_step_is_newmarks():
     u_new = rng.standard_normal(N)
     extra = np.zeros(N)
     advanced = np.concatenate([u_new, (2.0 / dt) * (u_new - old[:N]) - old[N:]])
-    U = EnvelopeFactor.from_band(model.factor.ab)
+    U = BlockFactor.from_band(model.factor.ab)
     state, y = old.copy(), u_new.copy()
     r = model.keff_product(u_new)
     history_forward(*tied.m_csr, *tied.tail_csr, tied.keff, tied.mass, dt, tied.reach, True,
-                    state, r, extra, U.cptr, U.first, U.cvals, U.dinv, y)
+                    state, r, extra, U.start, U.lo, U.fptr, U.fwd, U.inv, y)
     assert np.array_equal(state, advanced)
 
 

@@ -4,21 +4,23 @@ The Online stage is a long sequence of small, memory-bound steps: a history prod
 banded back-substitution, a small piecewise-linear solve and a superposition of stored unit
 responses. Written as numpy calls each step pays a Python round trip per operation and a
 temporary per result; compiled, the whole loop runs without allocation and the history
-product is fused with the forward substitution, so that each row of ``K_eff``'s factor and
-of the history operator is read once per step while it is in cache. The history operator
-itself is read as the mass matrix alone on the catenary's rows: with Rayleigh damping its
-stiffness part is ``K_eff`` and ``M`` (:class:`uqcat.dynamics.coupled.TiedHistory`), and
-``K_eff u_n`` is the previous step's right-hand side with its forces, carried from step to
-step.
+product is fused with the forward substitution, block by block of rows. The history
+operator itself is read as the mass matrix alone on the catenary's rows: with Rayleigh
+damping its stiffness part is ``K_eff`` and ``M``
+(:class:`uqcat.dynamics.coupled.TiedHistory`), and ``K_eff u_n`` is the previous step's
+right-hand side with its forces, carried from step to step.
 
 The kernels follow the arithmetic of the numpy version they replace (the same formulas and
 the same active-set iteration), but not its summation order: the outputs agree with it to
 rounding (a regression test pins them at 1e-10), and a run repeated gives the same bits.
 No kernel uses ``fastmath``: the results do not depend on how the compiler vectorises.
 
-The factor ``U`` of ``K_eff = U^T U`` comes from LAPACK's banded Cholesky (``dpbtrf``) and
-is kept in envelope storage: column ``j`` holds the rows from the first nonzero of the
-matrix's column ``j`` to the diagonal, contiguous (:func:`envelope`).
+The factor ``U`` of ``K_eff = U^T U`` comes from LAPACK's banded Cholesky (``dpbtrf``).
+The Online loop reads it by blocks of up to six columns (:class:`BlockFactor`: one ANCF
+node's coordinates, each block's rectangle of the envelope and the inverse of its diagonal
+triangle); the Offline responses, which start and stop anywhere, read it in envelope
+storage, column by column (:class:`EnvelopeFactor`). Hot loops index with unsigned
+integers where they can: numba tests every signed index for wraparound.
 """
 
 from __future__ import annotations
@@ -161,6 +163,253 @@ def envelope_solve(factor: EnvelopeFactor, b: np.ndarray) -> None:
     envelope_backward(factor.rptr, factor.last, factor.rvals, factor.dinv, b)
 
 
+BLOCK = 6
+"""Rows of a whole block of :class:`BlockFactor`: the six coordinates of an ANCF cable node."""
+
+_PACK = np.array([6 * q - q * (q - 1) // 2 for q in range(BLOCK)], dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class BlockFactor:
+    """The Cholesky factor ``U`` of ``A = U^T U`` by blocks of columns, for the Online loop.
+
+    A back-substitution by blocks sums, for the rows of a block at once, the products with
+    the part of the solution already known (a rectangle of ``U``: six independent sums, no
+    chain of additions through a row) and then applies the inverse of the block's diagonal
+    triangle (a small product instead of six dependent divisions). The blocks follow the
+    envelope: a block is a run of up to six consecutive columns whose nonzeros start at the
+    same row, which on a mesh of ANCF cable nodes are a node's six coordinates; its
+    rectangles then hold the envelope's numbers and no zeros.
+
+    Attributes
+    ----------
+    start : ndarray of int, shape (n_blocks + 1,)
+        Block ``b`` holds the columns (and rows) ``J = start[b] .. start[b + 1] - 1``, six of
+        them or fewer.
+    lo : ndarray of int, shape (n_blocks,)
+        Forward rectangle of block ``b``: rows ``lo[b] .. start[b] - 1`` of ``U[:, J]``.
+    fptr : ndarray of int, shape (n_blocks + 1,)
+    fwd : ndarray, shape (fptr[-1], 6)
+        ``fwd[fptr[b] + k, t] = U[lo[b] + k, start[b] + t]`` (zero for ``t`` past the block).
+    hi : ndarray of int, shape (n_blocks,)
+        Backward rectangle of block ``b``: columns ``start[b + 1] .. hi[b] - 1`` of
+        ``U[J, :]``.
+    bptr : ndarray of int, shape (n_blocks + 1,)
+    bwd : ndarray, shape (bptr[-1], 6)
+        ``bwd[bptr[b] + k, t] = U[start[b] + t, start[b + 1] + k]``.
+    inv : ndarray, shape (n_blocks, 21)
+        ``U[J, J]^{-1}`` (upper triangular, padded to 6 x 6 with zeros), its upper triangle
+        packed by rows: ``(q, t)``, ``q <= t``, at ``_PACK[q] + t - q``.
+    """
+
+    start: np.ndarray
+    lo: np.ndarray
+    fptr: np.ndarray
+    fwd: np.ndarray
+    hi: np.ndarray
+    bptr: np.ndarray
+    bwd: np.ndarray
+    inv: np.ndarray
+
+    @classmethod
+    def from_band(cls, ab: np.ndarray) -> BlockFactor:
+        """From LAPACK's upper band storage ``ab`` (kd + 1, n) of ``U``."""
+        kd1, n = ab.shape
+        kd = kd1 - 1
+        B = BLOCK
+        env = EnvelopeFactor.from_band(ab)
+        # runs of columns with the same first nonzero, cut into blocks of six or fewer
+        run = np.cumsum(np.r_[True, env.first[1:] != env.first[:-1]]) - 1
+        run_start = np.searchsorted(run, np.arange(run[-1] + 1))
+        rank = np.arange(n) - run_start[run]
+        new = (rank % B) == 0
+        start = np.r_[np.nonzero(new)[0], n].astype(np.int64)
+        nb = len(start) - 1
+        j0, j1 = start[:-1], start[1:]
+        lo = np.minimum(np.minimum.reduceat(env.first, j0), j0)
+        hi = np.maximum(np.maximum.reduceat(env.last, j0) + 1, j1)
+
+        def entries(rows: np.ndarray, cols: np.ndarray, size: np.ndarray) -> np.ndarray:
+            # U[rows, cols]; zero outside the band, below the diagonal and past a block
+            rows, cols = np.broadcast_arrays(rows, cols)
+            ok = (cols >= rows) & (cols - rows <= kd) & size
+            out = np.zeros(rows.shape)
+            out[ok] = ab[kd + rows[ok] - cols[ok], cols[ok]]
+            return out
+
+        def rectangle(first: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+                                                                    np.ndarray]:
+            counts = stop - first
+            ptr = np.zeros(nb + 1, dtype=np.int64)
+            np.cumsum(counts, out=ptr[1:])
+            which = np.repeat(np.arange(nb), counts)
+            other = np.repeat(first - ptr[:-1], counts) + np.arange(ptr[-1])
+            return ptr, which, other
+
+        t = np.arange(B)
+        fptr, which, rows = rectangle(lo, j0)
+        inside = t < (j1 - j0)[which][:, None]
+        fwd = entries(rows[:, None], j0[which][:, None] + t, inside)
+        bptr, which, cols = rectangle(j1, hi)
+        inside = t < (j1 - j0)[which][:, None]
+        bwd = entries(j0[which][:, None] + t, cols[:, None], inside)
+        # the diagonal triangles, padded with the identity, and their inverses
+        idx = j0[:, None] + t
+        inside = t < (j1 - j0)[:, None]
+        tri = entries(idx[:, :, None], idx[:, None, :], inside[:, :, None] & inside[:, None, :])
+        bi, si = np.nonzero(~inside)
+        tri[bi, si, si] = 1.0
+        inv = np.linalg.inv(tri)
+        inv[~(inside[:, :, None] & inside[:, None, :])] = 0.0
+        q, r = np.triu_indices(B)
+        return cls(start, lo, fptr, fwd, hi, bptr, bwd, np.ascontiguousarray(inv[:, q, r]))
+
+    @property
+    def nbytes(self) -> int:
+        """Memory of the stored arrays [bytes]."""
+        return sum(a.nbytes for a in (self.start, self.lo, self.fptr, self.fwd, self.hi,
+                                      self.bptr, self.bwd, self.inv))
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _forward_block(start: np.ndarray, lo: np.ndarray, fptr: np.ndarray, fwd: np.ndarray,
+                   inv: np.ndarray, y: np.ndarray, b: int) -> None:
+    """Rows ``J`` of a block ``b`` of six of ``U^T y = c``, in place.
+
+    ``y[J]`` holds ``c[J]`` on entry, ``y`` before ``J`` the solution's rows.
+    """
+    j0 = start[b]
+    # unsigned indices: numba tests a signed one for wraparound at every load
+    p = np.uint64(fptr[b])
+    a0 = a1 = a2 = a3 = a4 = a5 = 0.0
+    for i in range(np.uint64(lo[b]), np.uint64(j0)):
+        yi = y[i]
+        a0 += fwd[p, 0] * yi
+        a1 += fwd[p, 1] * yi
+        a2 += fwd[p, 2] * yi
+        a3 += fwd[p, 3] * yi
+        a4 += fwd[p, 4] * yi
+        a5 += fwd[p, 5] * yi
+        p += np.uint64(1)
+    # y[J] = U[J, J]^{-T} (c[J] - a), the inverse packed by rows (see BlockFactor.inv)
+    c0 = y[j0] - a0
+    c1 = y[j0 + 1] - a1
+    c2 = y[j0 + 2] - a2
+    c3 = y[j0 + 3] - a3
+    c4 = y[j0 + 4] - a4
+    c5 = y[j0 + 5] - a5
+    y[j0] = inv[b, 0] * c0
+    y[j0 + 1] = inv[b, 1] * c0 + inv[b, 6] * c1
+    y[j0 + 2] = inv[b, 2] * c0 + inv[b, 7] * c1 + inv[b, 11] * c2
+    y[j0 + 3] = inv[b, 3] * c0 + inv[b, 8] * c1 + inv[b, 12] * c2 + inv[b, 15] * c3
+    y[j0 + 4] = (inv[b, 4] * c0 + inv[b, 9] * c1 + inv[b, 13] * c2 + inv[b, 16] * c3
+                 + inv[b, 18] * c4)
+    y[j0 + 5] = (inv[b, 5] * c0 + inv[b, 10] * c1 + inv[b, 14] * c2 + inv[b, 17] * c3
+                 + inv[b, 19] * c4 + inv[b, 20] * c5)
+
+
+@njit(cache=True, nogil=True)
+def _forward_small(start: np.ndarray, lo: np.ndarray, fptr: np.ndarray, fwd: np.ndarray,
+                   inv: np.ndarray, y: np.ndarray, b: int) -> None:
+    """:func:`_forward_block` for a block of fewer than six rows."""
+    j0 = start[b]
+    m = start[b + 1] - j0
+    for t in range(m):
+        s = 0.0
+        for k in range(j0 - lo[b]):
+            s += fwd[fptr[b] + k, t] * y[lo[b] + k]
+        y[j0 + t] -= s
+    for t in range(m - 1, -1, -1):
+        s = 0.0
+        for q in range(t + 1):
+            s += inv[b, _PACK[q] + t - q] * y[j0 + q]
+        y[j0 + t] = s
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _backward_block(start: np.ndarray, hi: np.ndarray, bptr: np.ndarray, bwd: np.ndarray,
+                    inv: np.ndarray, x: np.ndarray, b: int) -> None:
+    """Rows ``J`` of a block ``b`` of six of ``U x = c``, in place.
+
+    ``x[J]`` holds ``c[J]`` on entry, ``x`` after ``J`` the solution's rows.
+    """
+    j0 = start[b]
+    p = np.uint64(bptr[b])
+    a0 = a1 = a2 = a3 = a4 = a5 = 0.0
+    for j in range(np.uint64(j0 + BLOCK), np.uint64(hi[b])):
+        xj = x[j]
+        a0 += bwd[p, 0] * xj
+        a1 += bwd[p, 1] * xj
+        a2 += bwd[p, 2] * xj
+        a3 += bwd[p, 3] * xj
+        a4 += bwd[p, 4] * xj
+        a5 += bwd[p, 5] * xj
+        p += np.uint64(1)
+    # x[J] = U[J, J]^{-1} (c[J] - a)
+    c0 = x[j0] - a0
+    c1 = x[j0 + 1] - a1
+    c2 = x[j0 + 2] - a2
+    c3 = x[j0 + 3] - a3
+    c4 = x[j0 + 4] - a4
+    c5 = x[j0 + 5] - a5
+    x[j0] = (inv[b, 5] * c5 + inv[b, 4] * c4 + inv[b, 3] * c3 + inv[b, 2] * c2
+             + inv[b, 1] * c1 + inv[b, 0] * c0)
+    x[j0 + 1] = (inv[b, 10] * c5 + inv[b, 9] * c4 + inv[b, 8] * c3 + inv[b, 7] * c2
+                 + inv[b, 6] * c1)
+    x[j0 + 2] = inv[b, 14] * c5 + inv[b, 13] * c4 + inv[b, 12] * c3 + inv[b, 11] * c2
+    x[j0 + 3] = inv[b, 17] * c5 + inv[b, 16] * c4 + inv[b, 15] * c3
+    x[j0 + 4] = inv[b, 19] * c5 + inv[b, 18] * c4
+    x[j0 + 5] = inv[b, 20] * c5
+
+
+@njit(cache=True, nogil=True)
+def _backward_small(start: np.ndarray, hi: np.ndarray, bptr: np.ndarray, bwd: np.ndarray,
+                    inv: np.ndarray, x: np.ndarray, b: int) -> None:
+    """:func:`_backward_block` for a block of fewer than six rows."""
+    j0 = start[b]
+    j1 = start[b + 1]
+    m = j1 - j0
+    for t in range(m):
+        s = 0.0
+        for k in range(hi[b] - j1):
+            s += bwd[bptr[b] + k, t] * x[j1 + k]
+        x[j0 + t] -= s
+    for t in range(m):
+        s = 0.0
+        for q in range(m - 1, t - 1, -1):
+            s += inv[b, _PACK[t] + q - t] * x[j0 + q]
+        x[j0 + t] = s
+
+
+@njit(cache=True, nogil=True)
+def block_forward(start: np.ndarray, lo: np.ndarray, fptr: np.ndarray, fwd: np.ndarray,
+                  inv: np.ndarray, b: np.ndarray) -> None:
+    """Solve ``U^T y = b`` in place (``b`` becomes ``y``), block by block."""
+    for k in range(lo.shape[0]):
+        # (the dispatch here, not inside the inlined block: measured twice as fast)
+        if start[k + 1] - start[k] == BLOCK:
+            _forward_block(start, lo, fptr, fwd, inv, b, k)
+        else:
+            _forward_small(start, lo, fptr, fwd, inv, b, k)
+
+
+@njit(cache=True, nogil=True)
+def block_backward(start: np.ndarray, hi: np.ndarray, bptr: np.ndarray, bwd: np.ndarray,
+                   inv: np.ndarray, y: np.ndarray) -> None:
+    """Solve ``U x = y`` in place (``y`` becomes ``x``), block by block from the last."""
+    for k in range(hi.shape[0] - 1, -1, -1):
+        if start[k + 1] - start[k] == BLOCK:
+            _backward_block(start, hi, bptr, bwd, inv, y, k)
+        else:
+            _backward_small(start, hi, bptr, bwd, inv, y, k)
+
+
+def block_solve(factor: BlockFactor, b: np.ndarray) -> None:
+    """Solve ``U^T U x = b`` in place."""
+    block_forward(factor.start, factor.lo, factor.fptr, factor.fwd, factor.inv, b)
+    block_backward(factor.start, factor.hi, factor.bptr, factor.bwd, factor.inv, b)
+
+
 @njit(cache=True, nogil=True)
 def local_responses(
     cptr: np.ndarray,
@@ -287,11 +536,12 @@ def csr_arrays(A: sp.spmatrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, nogil=True, inline="always")
-def _advance(state: np.ndarray, u: np.ndarray, two_dt: float, q: int) -> None:
+def _advance(u_old: np.ndarray, v_old: np.ndarray, u: np.ndarray, two_dt: float, q: int
+             ) -> None:
     """Newmark's advance of dof ``q``: ``v = (2 / dt) (u' - u) - v``, then ``u = u'``."""
-    N = u.shape[0]
-    state[N + q] = (u[q] - state[q]) * two_dt - state[N + q]
-    state[q] = u[q]
+    k = np.uint64(q)
+    v_old[k] = (u[k] - u_old[k]) * two_dt - v_old[k]
+    u_old[k] = u[k]
 
 
 @njit(cache=True, nogil=True)
@@ -310,10 +560,11 @@ def history_forward(
     state: np.ndarray,
     r: np.ndarray,
     extra: np.ndarray,
-    cptr: np.ndarray,
-    first: np.ndarray,
-    cvals: np.ndarray,
-    dinv: np.ndarray,
+    start: np.ndarray,
+    lo: np.ndarray,
+    fptr: np.ndarray,
+    fwd: np.ndarray,
+    inv: np.ndarray,
     u: np.ndarray,
 ) -> None:
     """One step's history with one mass product, fused with the forward pass.
@@ -332,36 +583,49 @@ def history_forward(
     last step's right-hand side with its forces), so a row costs the ``M`` row (6 entries on
     the benchmark) instead of the 24 of ``H``; the pantograph's rows (from ``n_cat`` on)
     are ``H``'s own, CSR ``t_*``. ``m_*`` are the CSR arrays of ``M``'s catenary rows.
+    ``start, lo, fptr, fwd, inv`` are the forward arrays of ``K_eff``'s :class:`BlockFactor`:
+    the right-hand side of a block's rows is formed, then the block is solved.
     """
     N = u.shape[0]
     n_cat = m_ptr.shape[0] - 1
     two_dt = 2.0 / dt
     a2 = 2.0 * two_dt
+    # the state as two views, indexed below with unsigned integers: numba tests a signed
+    # index for wraparound at every load
+    u_old = state[:N]
+    v_old = state[N:]
     ahead = 0 if advance else N
-    for j in range(n_cat):
-        stop = min(j + reach + 1, N)
+    for b in range(lo.shape[0]):
+        j0 = start[b]
+        j1 = start[b + 1]
+        # the pantograph's rows read any dof: the advance is done before them
+        stop = N if j1 > n_cat else min(j1 + reach, N)
         while ahead < stop:
-            _advance(state, u, two_dt, ahead)
+            _advance(u_old, v_old, u, two_dt, ahead)
             ahead += 1
-        su = 0.0
-        sv = 0.0
-        for p in range(m_ptr[j], m_ptr[j + 1]):
-            q = m_ind[p]
-            su += m_val[p] * state[q]
-            sv += m_val[p] * state[N + q]
-        rj = tie_keff * r[j] + tie_mass * su + a2 * sv + extra[j]
-        r[j] = rj
-        u[j] = _forward_row(cptr, first, cvals, dinv, u, j, rj)
+        for j in range(j0, j1):
+            if j < n_cat:
+                su = 0.0
+                sv = 0.0
+                for p in range(np.uint64(m_ptr[j]), np.uint64(m_ptr[j + 1])):
+                    q = np.uint64(m_ind[p])
+                    su += m_val[p] * u_old[q]
+                    sv += m_val[p] * v_old[q]
+                rj = tie_keff * r[j] + tie_mass * su + a2 * sv + extra[j]
+            else:
+                rj = 0.0
+                for p in range(t_ptr[j - n_cat], t_ptr[j - n_cat + 1]):
+                    rj += t_val[p] * state[t_ind[p]]
+                rj += extra[j]
+            r[j] = rj
+            u[j] = rj
+        if j1 - j0 == BLOCK:
+            _forward_block(start, lo, fptr, fwd, inv, u, b)
+        else:
+            _forward_small(start, lo, fptr, fwd, inv, u, b)
     while ahead < N:
-        _advance(state, u, two_dt, ahead)
+        _advance(u_old, v_old, u, two_dt, ahead)
         ahead += 1
-    for j in range(n_cat, N):
-        rj = 0.0
-        for p in range(t_ptr[j - n_cat], t_ptr[j - n_cat + 1]):
-            rj += t_val[p] * state[t_ind[p]]
-        rj += extra[j]
-        r[j] = rj
-        u[j] = _forward_row(cptr, first, cvals, dinv, u, j, rj)
 
 
 def mass_reach(m_ptr: np.ndarray, m_ind: np.ndarray) -> int:
@@ -453,13 +717,14 @@ def online_loop(
     tie_keff: float,
     tie_mass: float,
     reach: int,
-    cptr: np.ndarray,
-    first: np.ndarray,
-    cvals: np.ndarray,
-    rptr: np.ndarray,
-    last: np.ndarray,
-    rvals: np.ndarray,
-    dinv: np.ndarray,
+    u_start: np.ndarray,
+    u_lo: np.ndarray,
+    u_fptr: np.ndarray,
+    u_fwd: np.ndarray,
+    u_hi: np.ndarray,
+    u_bptr: np.ndarray,
+    u_bwd: np.ndarray,
+    u_inv: np.ndarray,
     base: np.ndarray,
     i_head: int,
     n_cat: int,
@@ -504,8 +769,8 @@ def online_loop(
         The history operator ``H = [K_eff - 2 K, (4 / dt) M]`` (N, 2N) as one mass product
         on the catenary's rows and ``H``'s own pantograph rows (:func:`history_forward`,
         :class:`~uqcat.dynamics.coupled.TiedHistory`).
-    cptr, first, cvals, rptr, last, rvals, dinv : ndarray
-        ``K_eff``'s Cholesky factor (the arrays of an :class:`EnvelopeFactor`).
+    u_start, u_lo, u_fptr, u_fwd, u_hi, u_bptr, u_bwd, u_inv : ndarray
+        ``K_eff``'s Cholesky factor (the arrays of a :class:`BlockFactor`).
     base : ndarray, shape (N,)
         The constant part of ``F_{n+1} + F_n``: ``2 F_up`` on ``z1`` and the slack offset.
     i_head, n_cat : int
@@ -582,8 +847,9 @@ def online_loop(
                     nt += 1
         # the history part K_eff^{-1} (H [u_n; v_n] + F_{n+1} + F_n)
         history_forward(m_ptr, m_ind, m_val, t_ptr, t_ind, t_val, tie_keff, tie_mass, dt,
-                        reach, k > 1, state, r, extra, cptr, first, cvals, dinv, u)
-        envelope_backward(rptr, last, rvals, dinv, u)
+                        reach, k > 1, state, r, extra, u_start, u_lo, u_fptr, u_fwd,
+                        u_inv, u)
+        block_backward(u_start, u_hi, u_bptr, u_bwd, u_inv, u)
         for t in range(nt):
             extra[touched[t]] = base[touched[t]]
         # observe: penetration and the droppers' linear forces
@@ -644,6 +910,7 @@ def online_loop(
             out_sa[k, a] = u[sa_index[a]] if sa_mask[a] else 0.0
         out_slack[k] = n_slack
     if n_steps > 0:
+        u_old, v_old = state[:N], state[N:]
         for i in range(N):
-            _advance(state, u, two_dt, i)
+            _advance(u_old, v_old, u, two_dt, i)
     return n_it, 0

@@ -295,13 +295,13 @@ def integrate_online(
     base[model.i_up] = 2.0 * model.uplift  # F_up in both F_{n+1} and F_n
     if model.f_const is not None:
         base += 2.0 * model.f_const
-    U = model.envelope
+    U = model.blocks
     bank = offline.bank
     tied = model.tied_history
     r = model.keff_product(start.u)
     n_it, failed = online_loop(
         *tied.m_csr, *tied.tail_csr, tied.keff, tied.mass, tied.reach,
-        U.cptr, U.first, U.cvals, U.rptr, U.last, U.rvals, U.dinv, base,
+        U.start, U.lo, U.fptr, U.fwd, U.hi, U.bptr, U.bwd, U.inv, base,
         model.i_head, model.n, model.coef.dt,
         np.ascontiguousarray(schedule.widx, dtype=np.int64), np.ascontiguousarray(schedule.w),
         schedule.gap, offline.compliance, G, offline.contact_dropper,
