@@ -5,7 +5,7 @@ import pytest
 from scipy.linalg import cho_solve_banded
 from scipy.linalg.lapack import dpbtrf
 
-from uqcat.dynamics.kernels import BLOCK, BlockFactor, EnvelopeFactor, block_solve
+from uqcat.dynamics.kernels import BLOCK, BlockFactor, block_solve, envelope
 
 
 def band_factor(A: np.ndarray, kd: int) -> np.ndarray:
@@ -57,9 +57,10 @@ def test_blocks_follow_nodes_and_store_the_envelope():
     ab = band_factor(A, 2 * B - 1)
     F = BlockFactor.from_band(ab)
     assert np.array_equal(F.start, np.arange(0, n + 1, B))
-    env = EnvelopeFactor.from_band(ab)
+    first, _ = envelope(ab)
+    above_diagonal = int(np.sum(np.arange(n) - first))
     in_triangles = nodes * B * (B - 1) // 2
-    assert F.fwd.size == len(env.cvals) - in_triangles
+    assert F.fwd.size == above_diagonal - in_triangles
     assert F.bwd.size == F.fwd.size
 
 
@@ -74,7 +75,7 @@ def test_a_block_of_fewer_rows_where_the_envelope_changes():
     F = BlockFactor.from_band(ab)
     sizes = np.diff(F.start)
     assert sizes.max() <= BLOCK and sizes.min() >= 1 and F.start[-1] == n
-    first = EnvelopeFactor.from_band(ab).first
+    first, _ = envelope(ab)
     for j0, j1 in zip(F.start[:-1], F.start[1:], strict=True):
         assert len(set(first[j0:j1])) == 1
     x = np.arange(n, dtype=float)

@@ -33,7 +33,7 @@ import scipy.sparse as sp
 
 from uqcat.dynamics.banded import BandedCholesky, half_bandwidth, rcm_permutation
 from uqcat.dynamics.contact import dropper_vectors, locate_contact
-from uqcat.dynamics.kernels import BlockFactor, EnvelopeFactor, csr_arrays, mass_reach
+from uqcat.dynamics.kernels import BlockFactor, csr_arrays, mass_reach
 from uqcat.dynamics.lcp import solve_active_set
 from uqcat.dynamics.pantograph import Pantograph
 from uqcat.dynamics.system import LinearSystem
@@ -203,13 +203,8 @@ class CoupledModel:
         return len(self.dropper_k)
 
     @cached_property
-    def envelope(self) -> EnvelopeFactor:
-        """``K_eff``'s factor without its zeros, for the Offline responses."""
-        return EnvelopeFactor.from_band(self.factor.ab)
-
-    @cached_property
     def blocks(self) -> BlockFactor:
-        """``K_eff``'s factor by blocks of six columns, for the Online loop."""
+        """``K_eff``'s factor by blocks of six columns, for the compiled kernels."""
         return BlockFactor.from_band(self.factor.ab)
 
     @cached_property

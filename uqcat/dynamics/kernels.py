@@ -15,11 +15,10 @@ the same active-set iteration), but not its summation order: the outputs agree w
 rounding (a regression test pins them at 1e-10), and a run repeated gives the same bits.
 No kernel uses ``fastmath``: the results do not depend on how the compiler vectorises.
 
-The factor ``U`` of ``K_eff = U^T U`` comes from LAPACK's banded Cholesky (``dpbtrf``).
-The Online loop reads it by blocks of up to six columns (:class:`BlockFactor`: one ANCF
-node's coordinates, each block's rectangle of the envelope and the inverse of its diagonal
-triangle); the Offline responses, which start and stop anywhere, read it in envelope
-storage, column by column (:class:`EnvelopeFactor`). Hot loops index with unsigned
+The factor ``U`` of ``K_eff = U^T U`` comes from LAPACK's banded Cholesky (``dpbtrf``)
+and is read by blocks of up to six columns (:class:`BlockFactor`: one ANCF node's
+coordinates, each block's rectangle of the envelope and the inverse of its diagonal
+triangle), in the Online loop and in the Offline responses. Hot loops index with unsigned
 integers where they can: numba tests every signed index for wraparound.
 """
 
@@ -32,135 +31,34 @@ import scipy.sparse as sp
 from numba import njit
 
 
-@dataclass(frozen=True)
-class EnvelopeFactor:
-    """The Cholesky factor ``U`` of ``A = U^T U`` without the zeros outside its envelope.
+def envelope(ab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Where the columns and rows of a band Cholesky factor ``U`` hold their nonzeros.
 
     Column ``j`` of a Cholesky factor is zero above the first nonzero of the matrix's
     column ``j`` (no fill-in outside the envelope), and LAPACK's ``dpbtrf`` leaves exact
-    zeros there. Dropping them changes no value of a solve and, on the benchmark catenary,
-    leaves 62 % of the band's numbers to read per back-substitution.
+    zeros there.
 
-    The forward pass reads ``U`` by columns and the backward pass by rows, each as one
-    contiguous stream in the order of the pass, so both are dot products (no scatter);
-    the two copies hold the same numbers.
-
-    Attributes
+    Parameters
     ----------
-    cptr : ndarray of int, shape (n + 1,)
-        Column ``j`` above the diagonal is ``cvals[cptr[j] : cptr[j + 1]]``, rows
-        ``first[j] .. j - 1``.
+    ab : ndarray, shape (kd + 1, n)
+        LAPACK's upper band storage of ``U``.
+
+    Returns
+    -------
     first : ndarray of int, shape (n,)
-    cvals : ndarray
-    rptr : ndarray of int, shape (n + 1,)
-        Row ``i = n - 1 - k`` right of the diagonal is ``rvals[rptr[k] : rptr[k + 1]]``,
-        columns ``last[i], last[i] - 1, .., i + 1`` (zeros where a column's envelope does
-        not reach row ``i``).
+        The first row of column ``j`` inside the envelope.
     last : ndarray of int, shape (n,)
-    rvals : ndarray
-    dinv : ndarray, shape (n,)
-        ``1 / diag(U)``.
+        The last column whose envelope reaches row ``i`` (``i`` itself at least).
     """
-
-    cptr: np.ndarray
-    first: np.ndarray
-    cvals: np.ndarray
-    rptr: np.ndarray
-    last: np.ndarray
-    rvals: np.ndarray
-    dinv: np.ndarray
-
-    @classmethod
-    def from_band(cls, ab: np.ndarray) -> EnvelopeFactor:
-        """From LAPACK's upper band storage ``ab`` (kd + 1, n) of ``U``."""
-        kd1, n = ab.shape
-        kd = kd1 - 1
-        nonzero = ab[:kd] != 0.0
-        top = np.where(nonzero.any(axis=0), np.argmax(nonzero, axis=0), kd)
-        first = np.maximum(np.arange(n) - (kd - top), 0).astype(np.int64)
-        widths = np.arange(n) - first
-        cptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(widths, out=cptr[1:])
-        cols = np.repeat(np.arange(n), widths)
-        rows = np.repeat(first - cptr[:-1], widths) + np.arange(cptr[-1])
-        cvals = np.ascontiguousarray(ab[kd + rows - cols, cols])
-        # last[i] = the largest column whose envelope reaches row i
-        reach = np.full(n, -1, dtype=np.int64)
-        np.maximum.at(reach, first, np.arange(n))
-        last = np.maximum(np.maximum.accumulate(reach), np.arange(n))
-        rwidths = (last - np.arange(n))[::-1]
-        rptr = np.zeros(n + 1, dtype=np.int64)
-        np.cumsum(rwidths, out=rptr[1:])
-        rvals = _rows(cptr, first, cvals, rptr, last)
-        return cls(cptr, first, cvals, rptr, last, rvals, 1.0 / ab[kd])
-
-    @property
-    def nbytes(self) -> int:
-        """Memory of the stored arrays [bytes]."""
-        return sum(a.nbytes for a in (self.cptr, self.first, self.cvals, self.rptr, self.last,
-                                      self.rvals, self.dinv))
-
-
-@njit(cache=True, nogil=True)
-def _rows(cptr: np.ndarray, first: np.ndarray, cvals: np.ndarray, rptr: np.ndarray,
-          last: np.ndarray) -> np.ndarray:
-    """The row copy of an envelope factor (see :class:`EnvelopeFactor`)."""
-    n = first.shape[0]
-    rvals = np.zeros(rptr[n])
-    for k in range(n):
-        i = n - 1 - k
-        p = rptr[k]
-        for j in range(last[i], i, -1):
-            if first[j] <= i:
-                rvals[p] = cvals[cptr[j] + i - first[j]]
-            p += 1
-    return rvals
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _forward_row(cptr: np.ndarray, first: np.ndarray, cvals: np.ndarray, dinv: np.ndarray,
-                 y: np.ndarray, j: int, r: float) -> float:
-    """``(r - sum_{first[j] <= i < j} U[i, j] y[i]) / U[j, j]``, summed in order of ``i``.
-
-    One running sum: the term waiting for ``y[j - 1]`` comes last, and the processor
-    overlaps the rest with the rows before (several independent partial sums measured
-    slower, their variable trip counts costing more than they save).
-    """
-    f = first[j]
-    o = cptr[j] - f
-    s = 0.0
-    for i in range(f, j):
-        s += cvals[o + i] * y[i]
-    return (r - s) * dinv[j]
-
-
-@njit(cache=True, nogil=True)
-def envelope_forward(cptr: np.ndarray, first: np.ndarray, cvals: np.ndarray,
-                     dinv: np.ndarray, b: np.ndarray) -> None:
-    """Solve ``U^T y = b`` in place (``b`` becomes ``y``)."""
-    for j in range(b.shape[0]):
-        b[j] = _forward_row(cptr, first, cvals, dinv, b, j, b[j])
-
-
-@njit(cache=True, nogil=True)
-def envelope_backward(rptr: np.ndarray, last: np.ndarray, rvals: np.ndarray,
-                      dinv: np.ndarray, y: np.ndarray) -> None:
-    """Solve ``U x = y`` in place (``y`` becomes ``x``), row by row from the last."""
-    n = y.shape[0]
-    for k in range(n):
-        i = n - 1 - k
-        p = rptr[k]
-        s = 0.0
-        for j in range(last[i], i, -1):
-            s += rvals[p] * y[j]
-            p += 1
-        y[i] = (y[i] - s) * dinv[i]
-
-
-def envelope_solve(factor: EnvelopeFactor, b: np.ndarray) -> None:
-    """Solve ``U^T U x = b`` in place."""
-    envelope_forward(factor.cptr, factor.first, factor.cvals, factor.dinv, b)
-    envelope_backward(factor.rptr, factor.last, factor.rvals, factor.dinv, b)
+    kd1, n = ab.shape
+    kd = kd1 - 1
+    nonzero = ab[:kd] != 0.0
+    top = np.where(nonzero.any(axis=0), np.argmax(nonzero, axis=0), kd)
+    first = np.maximum(np.arange(n) - (kd - top), 0).astype(np.int64)
+    reach = np.full(n, -1, dtype=np.int64)
+    np.maximum.at(reach, first, np.arange(n))
+    last = np.maximum(np.maximum.accumulate(reach), np.arange(n))
+    return first, last
 
 
 BLOCK = 6
@@ -217,17 +115,17 @@ class BlockFactor:
         kd1, n = ab.shape
         kd = kd1 - 1
         B = BLOCK
-        env = EnvelopeFactor.from_band(ab)
+        first, last = envelope(ab)
         # runs of columns with the same first nonzero, cut into blocks of six or fewer
-        run = np.cumsum(np.r_[True, env.first[1:] != env.first[:-1]]) - 1
+        run = np.cumsum(np.r_[True, first[1:] != first[:-1]]) - 1
         run_start = np.searchsorted(run, np.arange(run[-1] + 1))
         rank = np.arange(n) - run_start[run]
         new = (rank % B) == 0
         start = np.r_[np.nonzero(new)[0], n].astype(np.int64)
         nb = len(start) - 1
         j0, j1 = start[:-1], start[1:]
-        lo = np.minimum(np.minimum.reduceat(env.first, j0), j0)
-        hi = np.maximum(np.maximum.reduceat(env.last, j0) + 1, j1)
+        lo = np.minimum(np.minimum.reduceat(first, j0), j0)
+        hi = np.maximum(np.maximum.reduceat(last, j0) + 1, j1)
 
         def entries(rows: np.ndarray, cols: np.ndarray, size: np.ndarray) -> np.ndarray:
             # U[rows, cols]; zero outside the band, below the diagonal and past a block
@@ -412,13 +310,15 @@ def block_solve(factor: BlockFactor, b: np.ndarray) -> None:
 
 @njit(cache=True, nogil=True)
 def local_responses(
-    cptr: np.ndarray,
-    first: np.ndarray,
-    cvals: np.ndarray,
-    rptr: np.ndarray,
-    last: np.ndarray,
-    rvals: np.ndarray,
-    dinv: np.ndarray,
+    start: np.ndarray,
+    lo: np.ndarray,
+    fptr: np.ndarray,
+    fwd: np.ndarray,
+    hi: np.ndarray,
+    bptr: np.ndarray,
+    bwd: np.ndarray,
+    inv: np.ndarray,
+    kd: int,
     load_ptr: np.ndarray,
     load_idx: np.ndarray,
     load_val: np.ndarray,
@@ -426,14 +326,15 @@ def local_responses(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Responses ``x_c = (U^T U)^{-1} b_c`` to local loads, each solved where it reaches.
 
-    Load ``c`` has the entries ``load_val[p]`` at ``load_idx[p]`` for ``load_ptr[c] <= p <
-    load_ptr[c + 1]``. The forward pass starts at its first entry (``U^T`` is lower
-    triangular: nothing before it moves) and stops once ``2 kd + 2`` rows past its last
-    entry are below ``1e-4 rtol`` of the peak; the backward pass starts there and stops in
-    the same way below the first entry. What the truncation leaves out is below
-    ``1e-4 rtol`` of the peak and decays beyond; ``rtol = 0`` solves over the whole range.
-    Of each response the contiguous window of entries above ``rtol`` times its peak is
-    kept.
+    ``start .. inv`` are the arrays of ``U``'s :class:`BlockFactor`, ``kd`` its half
+    bandwidth. Load ``c`` has the entries ``load_val[p]`` at ``load_idx[p]`` for
+    ``load_ptr[c] <= p < load_ptr[c + 1]``. The forward pass starts at the block of its
+    first entry (``U^T`` is lower triangular: nothing before it moves) and stops after the
+    block in which ``2 kd + 2`` rows past its last entry are below ``1e-4 rtol`` of the
+    peak; the backward pass starts there and stops in the same way below the first entry.
+    What the truncation leaves out is below ``1e-4 rtol`` of the peak and decays beyond;
+    ``rtol = 0`` solves over the whole range. Of each response the contiguous window of
+    entries above ``rtol`` times its peak is kept.
 
     Returns
     -------
@@ -442,16 +343,18 @@ def local_responses(
         hi[c]``.
     vals : ndarray
     """
-    n = dinv.shape[0]
+    n = start[-1]
+    nb = start.shape[0] - 1
+    block_of = np.empty(n, dtype=np.int64)
+    for k in range(nb):
+        for j in range(start[k], start[k + 1]):
+            block_of[j] = k
     n_loads = load_ptr.shape[0] - 1
-    kd = 0
-    for j in range(n):
-        kd = max(kd, j - first[j])
     quiet_rows = 2 * kd + 2
     tau = 1e-4 * rtol
     work = np.zeros(n)
-    lo = np.zeros(n_loads, dtype=np.int64)
-    hi = np.zeros(n_loads, dtype=np.int64)
+    r_lo = np.zeros(n_loads, dtype=np.int64)
+    r_hi = np.zeros(n_loads, dtype=np.int64)
     off = np.zeros(n_loads, dtype=np.int64)
     vals = np.empty(max(16, 256 * n_loads))
     used = 0
@@ -466,49 +369,49 @@ def local_responses(
         if b < 0:
             off[c] = used
             continue
-        # forward: U^T y = b from row a
+        # forward: U^T y = b from the block of row a
         peak = 0.0
         quiet = 0
-        j = a
-        while j < n:
-            yj = _forward_row(cptr, first, cvals, dinv, work, j, work[j])
-            work[j] = yj
-            v = abs(yj)
-            peak = max(peak, v)
-            quiet = quiet + 1 if (j > b and v <= tau * peak) else 0
-            j += 1
+        k = block_of[a]
+        while k < nb:
+            if start[k + 1] - start[k] == BLOCK:
+                _forward_block(start, lo, fptr, fwd, inv, work, k)
+            else:
+                _forward_small(start, lo, fptr, fwd, inv, work, k)
+            for j in range(start[k], start[k + 1]):
+                v = abs(work[j])
+                peak = max(peak, v)
+                quiet = quiet + 1 if (j > b and v <= tau * peak) else 0
+            k += 1
             if tau > 0.0 and quiet >= quiet_rows:
                 break
-        end = j
-        # backward: U x = y from row end - 1 (rows at or past end are zero)
+        end = start[k]
+        # backward: U x = y from the last block solved (rows at or past end are zero)
         peak = 0.0
         quiet = 0
-        start = end
-        for k in range(n - end, n):
-            i = n - 1 - k
-            p = rptr[k]
-            s = 0.0
-            for jj in range(last[i], i, -1):
-                s += rvals[p] * work[jj]
-                p += 1
-            xi = (work[i] - s) * dinv[i]
-            work[i] = xi
-            start = i
-            v = abs(xi)
-            peak = max(peak, v)
-            quiet = quiet + 1 if (i < a and v <= tau * peak) else 0
+        first = end
+        for kk in range(k - 1, -1, -1):
+            if start[kk + 1] - start[kk] == BLOCK:
+                _backward_block(start, hi, bptr, bwd, inv, work, kk)
+            else:
+                _backward_small(start, hi, bptr, bwd, inv, work, kk)
+            for i in range(start[kk + 1] - 1, start[kk] - 1, -1):
+                v = abs(work[i])
+                peak = max(peak, v)
+                quiet = quiet + 1 if (i < a and v <= tau * peak) else 0
+            first = start[kk]
             if tau > 0.0 and quiet >= quiet_rows:
                 break
         # keep the window above rtol of the peak, then clear the work vector
         w0 = end
-        w1 = start
+        w1 = first
         limit = rtol * peak
-        for i in range(start, end):
+        for i in range(first, end):
             if abs(work[i]) > limit:
                 w0 = min(w0, i)
                 w1 = i + 1
         if w1 < w0:
-            w0 = w1 = start
+            w0 = w1 = first
         m = w1 - w0
         if used + m > vals.shape[0]:
             grown = np.empty(max(2 * vals.shape[0], used + m))
@@ -516,13 +419,13 @@ def local_responses(
             vals = grown
         for i in range(w0, w1):
             vals[used + i - w0] = work[i]
-        lo[c] = w0
-        hi[c] = w1
+        r_lo[c] = w0
+        r_hi[c] = w1
         off[c] = used
         used += m
-        for i in range(start, end):
+        for i in range(first, end):
             work[i] = 0.0
-    return lo, hi, off, vals[:used].copy()
+    return r_lo, r_hi, off, vals[:used].copy()
 
 
 def csr_arrays(A: sp.spmatrix) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -133,9 +133,9 @@ def compute_responses(
     val = [np.asarray(v, dtype=float)[np.asarray(v) != 0] for _, v in loads]
     ptr = np.zeros(len(loads) + 1, dtype=np.int64)
     np.cumsum([len(i) for i in idx], out=ptr[1:])
-    U = model.envelope
+    U = model.blocks
     lo, hi, off, vals = local_responses(
-        U.cptr, U.first, U.cvals, U.rptr, U.last, U.rvals, U.dinv, ptr,
+        U.start, U.lo, U.fptr, U.fwd, U.hi, U.bptr, U.bwd, U.inv, model.factor.kd, ptr,
         np.concatenate(idx) if idx else np.zeros(0, dtype=np.int64),
         np.concatenate(val) if val else np.zeros(0), float(response_rtol))
     return ResponseBank(lo=lo, hi=hi, off=off, vals=vals)
