@@ -51,14 +51,13 @@ DEFAULT_CATENARY_OUTPUTS = ("nu", "t_cl_percent", "dz_max_mm", "f_max_n", "ss_ma
 
 #: Wall time of one trial [s] on one core of the 20-span benchmark at 300 km/h, dt = 1 ms,
 #: 0.6 m elements (the run stops one span after the measurement window, 10,560 steps), on
-#: the project's 2-core machine: offline-online 39.5 s an installed trial of scenario (d)
-#: with one worker, ``benchmarks/study_throughput.py``, in a slow period (the code before
-#: the tied history took 1.33 times as long on the nominal run in that period, and 36.6 s
-#: an installed trial in a faster one; the same machine once gave 12.9 s of dynamics: it is
-#: shared, and its speed varies by that much); direct 85 s from
-#: ``benchmarks/simulate.py`` in the faster period, scaled by the same factor 2.8.
+#: the project's 2-core machine: offline-online 21.7 s an installed trial of scenario (d)
+#: with one worker, ``benchmarks/study_throughput.py`` (the factor of ``K_eff`` read by
+#: blocks; 39.5 s before, in a slow period of the machine, whose speed varies by a third
+#: between minutes); direct 85 s from ``benchmarks/simulate.py`` in a fast period, scaled
+#: by the factor 2.8 between that period and the slow one.
 #: ``uqcat check --measure`` times one run instead.
-SOLVER_SECONDS = {"offline-online": 39.5, "direct": 240.0}
+SOLVER_SECONDS = {"offline-online": 21.7, "direct": 240.0}
 SOLVER_REFERENCE = {"n_spans": 20, "speed_kmh": 300.0, "dt_s": 1e-3}
 
 
