@@ -73,7 +73,7 @@ from uqcat.dynamics.coupled import (
     dropper_matrix,
     newmark_operators,
 )
-from uqcat.dynamics.kernels import mass_reach
+from uqcat.dynamics.kernels import envelope, mass_reach
 from uqcat.dynamics.linearisation import free_index, linearise
 from uqcat.dynamics.offline_online import offline_stage
 
@@ -94,16 +94,30 @@ EXACT_SOLVER = "offline-online"
 DEFAULT_BATCH_SIZE = 64
 
 
+def _envelope_arrays(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The envelope of a band factor ``cb`` (kd + 1, n) for the sweeps.
+
+    Returns ``first`` (n,), the first row of each column inside the envelope, and ``reach``
+    (n,), the farthest column of each row inside it, less the row
+    (:func:`uqcat.dynamics.kernels.envelope`): the sweeps skip the factor's exact zeros
+    outside (40 % of the band on the benchmark).
+    """
+    first, last = envelope(np.asarray(cb))
+    return first, last - np.arange(len(last))
+
+
 # --------------------------------------------------------------------------------------
 # numba kernels: every state array is (n_dofs, B), C order, the trials innermost
 # --------------------------------------------------------------------------------------
 @numba.njit(cache=True, fastmath=True, inline="always")
 def _forward_row(acc: np.ndarray, j: int, j0: int, j1: int, kd: int, cols: np.ndarray,
-                 Y: np.ndarray, bfa: np.ndarray, bfb: np.ndarray) -> None:  # pragma: no cover
+                 first: np.ndarray, Y: np.ndarray, bfa: np.ndarray, bfb: np.ndarray
+                 ) -> None:  # pragma: no cover
     """Row ``j`` of the forward sweep: ``Y[j] = (acc + bf_j - sum_i R[i, j] Y[i]) / R[j, j]``.
 
-    ``acc`` (B,) is the row's right-hand side; the boundary forces ``bfa``, ``bfb`` and
-    the factor's columns ``cols`` are those of :func:`_history_forward`.
+    ``acc`` (B,) is the row's right-hand side; the boundary forces ``bfa``, ``bfb``, the
+    factor's columns ``cols`` and their envelope ``first`` are those of
+    :func:`_history_forward`.
     """
     B = acc.shape[0]
     if j < j0 + kd:
@@ -113,9 +127,7 @@ def _forward_row(acc: np.ndarray, j: int, j0: int, j1: int, kd: int, cols: np.nd
         for t in range(B):
             acc[t] += bfb[j - (j1 - kd), t]
     jj = j - j0
-    i = j - kd
-    if i < j0:
-        i = j0
+    i = j0 + first[jj]  # the rows above the envelope are zeros of the factor
     o = kd - j  # cols[jj, o + i] = R[i, j]
     while i + 4 <= j:
         _subtract4(acc, Y, i, cols[jj, o + i], cols[jj, o + i + 1], cols[jj, o + i + 2],
@@ -160,8 +172,8 @@ def _advance_row(U: np.ndarray, Z: np.ndarray, Y: np.ndarray, zy: float, zu: flo
 @numba.njit(cache=True, fastmath=True)
 def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv: np.ndarray,
                      U: np.ndarray, V: np.ndarray, F: np.ndarray, frow: np.ndarray,
-                     cols: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int,
-                     bfa: np.ndarray, bfb: np.ndarray) -> None:  # pragma: no cover
+                     cols: np.ndarray, first: np.ndarray, kd: int, Y: np.ndarray, j0: int,
+                     j1: int, bfa: np.ndarray, bfb: np.ndarray) -> None:  # pragma: no cover
     """The history product fused with the forward sweep on the rows ``j0:j1``.
 
     ``Y = R^{-T} (Hu U + Hv V + F + bf)`` with ``R^T R = K_eff[j0:j1, j0:j1]``. ``indptr``,
@@ -170,7 +182,8 @@ def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv
     calls it, ``Z = tie_mass U + a2 V`` [N] in place of ``V``, with ``hu``, ``hv`` those of
     ``H`` in that form, :meth:`BatchedEngine._z_coefficients`); ``cols`` holds
     the Cholesky factor's columns, ``cols[j - j0, kd + i - j] = R[i, j]`` (LAPACK's upper
-    band, transposed so that a column is contiguous); ``F``
+    band, transposed so that a column is contiguous) and ``first[j - j0]`` the first row of
+    column ``j`` inside its envelope, relative to ``j0`` (the factor is zero above it); ``F``
     holds the force rows ``frow[j] >= 0`` [N]; ``bfa`` (kd, B) and ``bfb`` (kd, B) the
     boundary forces of the first and the last ``kd`` rows (``-K_eff[W, out] u_out`` of the
     frozen dofs outside the window). ``Y`` (N, B) is written on the rows ``j0:j1``.
@@ -190,14 +203,15 @@ def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv
         if fr >= 0:
             for t in range(B):
                 acc[t] += F[fr, t]
-        _forward_row(acc, j, j0, j1, kd, cols, Y, bfa, bfb)
+        _forward_row(acc, j, j0, j1, kd, cols, first, Y, bfa, bfb)
 
 
 @numba.njit(cache=True, fastmath=True)
 def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, m_val: np.ndarray,
                           tie_keff: float, KU: np.ndarray, U: np.ndarray, Z: np.ndarray,
-                          F: np.ndarray, frow: np.ndarray, cols: np.ndarray, kd: int,
-                          Y: np.ndarray, j0: int, j1: int, bfa: np.ndarray, bfb: np.ndarray,
+                          F: np.ndarray, frow: np.ndarray, cols: np.ndarray,
+                          first: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int,
+                          bfa: np.ndarray, bfb: np.ndarray,
                           zy: float, zu: float, reach: int, advance: bool
                           ) -> None:  # pragma: no cover
     """:func:`_history_forward` on catenary rows with the history as ``K_eff u`` and ``M``.
@@ -238,7 +252,7 @@ def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, m_val: np.ndarra
                 acc[t] += F[fr, t]
         for t in range(B):
             KU[j, t] = acc[t]
-        _forward_row(acc, j, j0, j1, kd, cols, Y, bfa, bfb)
+        _forward_row(acc, j, j0, j1, kd, cols, first, Y, bfa, bfb)
 
 
 @numba.njit(cache=True)
@@ -267,9 +281,13 @@ def _carry_loads(KU: np.ndarray, k: int, f: np.ndarray, widx: np.ndarray, w: np.
 
 
 @numba.njit(cache=True, fastmath=True)
-def _backward(rows: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int
+def _backward(rows: np.ndarray, reach: np.ndarray, Y: np.ndarray, j0: int, j1: int
               ) -> None:  # pragma: no cover
-    """``Y[j0:j1] = R^{-1} Y[j0:j1]`` in place; ``rows[i - j0, d] = R[i, i + d]``."""
+    """``Y[j0:j1] = R^{-1} Y[j0:j1]`` in place; ``rows[i - j0, d] = R[i, i + d]``.
+
+    ``reach[i - j0]`` is the farthest ``d`` of row ``i`` inside the envelope (the factor is
+    zero beyond it).
+    """
     B = Y.shape[1]
     acc = np.empty(B)
     for i in range(j1 - 1, j0 - 1, -1):
@@ -277,8 +295,8 @@ def _backward(rows: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int
         for t in range(B):
             acc[t] = Y[i, t]
         dmax = j1 - 1 - i
-        if dmax > kd:
-            dmax = kd
+        if dmax > reach[ii]:
+            dmax = reach[ii]
         d = 1
         while d + 3 <= dmax:
             _subtract4(acc, Y, i + d, rows[ii, d], rows[ii, d + 1], rows[ii, d + 2],
@@ -915,6 +933,7 @@ class BatchedEngine:
             # R[i, i + d] = cb[kd - d, i + d]
             rows_b[: N - d, d] = cb[kd - d, d:]
         self._rows = rows_b
+        self._env = _envelope_arrays(cb)
         self._kd = kd
         keff = newmark_operators(model.M, model.C, model.K, model.coef)[0]
         self._keff_csr = keff
@@ -931,7 +950,7 @@ class BatchedEngine:
         for d in range(kd + 1):
             if d < N - n:
                 prow[: N - n - d, d] = pcb[kd - d, d:]
-        self._pant_factor = (np.ascontiguousarray(pcb.T), prow)
+        self._pant_factor = (np.ascontiguousarray(pcb.T), prow, *_envelope_arrays(pcb))
         self._hop_steps = max(1, round(self._hop_m / (self.operation.speed * self.dt)))
         self._x_of_row = self._row_positions(fem, model)
         if self.window is not None and np.any(np.diff(self._x_of_row) < -1e-9):
@@ -1297,8 +1316,12 @@ class BatchedEngine:
         return cb
 
     # --- the computed window ---------------------------------------------------------------
-    def _window_factor(self, j0: int, j1: int) -> tuple[np.ndarray, np.ndarray]:
-        """Cholesky factor of ``K_eff[j0:j1, j0:j1]``: its columns and its rows (both sweeps)."""
+    def _window_factor(self, j0: int, j1: int
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Cholesky factor of ``K_eff[j0:j1, j0:j1]`` for both sweeps.
+
+        Its columns, its rows and their envelope (:func:`_envelope_arrays`).
+        """
         kd = self._kd
         ab = self._keff_band[:, j0:j1].copy(order="F")
         for d in range(1, kd + 1):
@@ -1311,7 +1334,7 @@ class BatchedEngine:
         for d in range(kd + 1):
             if d < n:
                 rows[: n - d, d] = cb[kd - d, d:]
-        return np.ascontiguousarray(cb.T), rows
+        return (np.ascontiguousarray(cb.T), rows, *_envelope_arrays(cb))
 
     def _boundary_force(self, U: np.ndarray, j0: int, j1: int, lo: int, hi: int
                         ) -> tuple[np.ndarray, np.ndarray]:
@@ -1408,11 +1431,11 @@ class BatchedEngine:
         beta = float(self.system.beta_r)
         kh = float(model.contact_stiffness)
         kd = self._kd
-        pcols, prows = self._pant_factor
+        pcols, prows, pfirst, preach = self._pant_factor
         zeros_kd = np.zeros((kd, B))
         d_lo, d_hi = lo[dcols], hi[dcols]
         j0 = j1 = -1
-        cols_w = rows_w = bfa = bfb = dk = dmask = None
+        cols_w = rows_w = first_w = reach_w = bfa = bfb = dk = dmask = None
         # Newmark's advance of a step is done in the next step's forward sweep
         pending = False
         self._n_windows = 0
@@ -1433,8 +1456,9 @@ class BatchedEngine:
                 if j0 >= 0:
                     Z[j0:n0_] = tm * U[j0:n0_]  # rows left behind: frozen, V = 0
                 j0, j1 = n0_, n1_
-                cols_w, rows_w = ((self._cols[:n], self._rows[:n]) if (j0, j1) == (0, n)
-                                  else self._window_factor(j0, j1))
+                cols_w, rows_w, first_w, reach_w = (
+                    (self._cols[:n], self._rows[:n], self._env[0][:n], self._env[1][:n])
+                    if (j0, j1) == (0, n) else self._window_factor(j0, j1))
                 bfa, bfb = self._boundary_force(U, 0, n, j0, j1) if self.window else (
                     zeros_kd, zeros_kd)
                 # afresh on the window's rows: those that join it had K_eff u with their
@@ -1447,14 +1471,14 @@ class BatchedEngine:
             _step_forces(F, self._frow, FC, model.i_up, self.uplift_n, k, widx, w,
                          model.i_head, b_index, b_coef, f, self._corr_rows, g1, g2)
             _tied_history_forward(self._m_ptr, self._m_ind, self._m_val, self._tie_keff, KU,
-                                  U, Z, F, self._frow, cols_w, kd, Y, j0, j1, bfa, bfb, zy, zu,
-                                  self._reach, pending)
+                                  U, Z, F, self._frow, cols_w, first_w, kd, Y, j0, j1, bfa,
+                                  bfb, zy, zu, self._reach, pending)
             if pending:
                 _advance(U, Z, Y, zy, zu, n, N)
             _history_forward(self._indptr, self._indices, self._hu, self._hv, U, Z, F,
-                             self._frow, pcols, kd, Y, n, N, zeros_kd, zeros_kd)
-            _backward(rows_w, kd, Y, j0, j1)
-            _backward(prows, kd, Y, n, N)
+                             self._frow, pcols, pfirst, kd, Y, n, N, zeros_kd, zeros_kd)
+            _backward(rows_w, reach_w, Y, j0, j1)
+            _backward(prows, preach, Y, n, N)
             it = _contact_step(k, Y, model.i_head, widx, w, gap, b_index, b_coef, n0, kd_law,
                                off.compliance, Rc, slot, kh, act, f, lo, hi, offs, vals,
                                wire_cols, off.head_col, dcols, yh, G, s, ks, sig, ybuf, idx,
