@@ -12,11 +12,11 @@ from .definition import SOLVER_REFERENCE, SOLVER_SECONDS, Study, runs_per_point
 __all__ = ["BATCHED_COST_RATIO", "CostEstimate", "estimate_cost", "low_cost_ratio",
            "runs_per_point"]
 
-#: Cost of a batched-engine trial against an exact one, everything included: 8.19 s against
-#: 41.5 s wall on 100 trials of scenario (d) on the 20-span benchmark, the whole catenary
-#: computed, side by side in one run of ``benchmarks/lowfi_vs_exact.py`` (docs/fast.md;
-#: a study with 30 exact trials measured 0.219 over its run, docs/reproduction.md)
-BATCHED_COST_RATIO = 0.197
+#: Cost of a batched-engine trial against an exact one, everything included: 7.14 s against
+#: 21.2 s wall on 100 trials of scenario (d) on the 20-span benchmark, the whole catenary
+#: computed, side by side in one run of ``benchmarks/lowfi_vs_exact.py`` (docs/fast.md; the
+#: exact solver with ``K_eff``'s factor read by blocks)
+BATCHED_COST_RATIO = 0.337
 
 
 @dataclass
