@@ -170,6 +170,30 @@ class BlockFactor:
 
 
 @njit(cache=True, nogil=True, inline="always")
+def _reduced_rhs(rect: np.ndarray, p0: int, first: int, stop: int, v: np.ndarray, j0: int
+                 ) -> tuple[float, float, float, float, float, float]:
+    """``v[J] - a`` for a block of six rows ``J = j0 ..``, ``a = sum_k rect[p0 + k] v[first + k]``.
+
+    The block's rectangle (rows ``p0 ..`` of ``rect``, six numbers each) against the
+    solution's rows ``first .. stop - 1``, in six independent sums.
+    """
+    # unsigned indices: numba tests a signed one for wraparound at every load
+    p = np.uint64(p0)
+    a0 = a1 = a2 = a3 = a4 = a5 = 0.0
+    for i in range(np.uint64(first), np.uint64(stop)):
+        vi = v[i]
+        a0 += rect[p, 0] * vi
+        a1 += rect[p, 1] * vi
+        a2 += rect[p, 2] * vi
+        a3 += rect[p, 3] * vi
+        a4 += rect[p, 4] * vi
+        a5 += rect[p, 5] * vi
+        p += np.uint64(1)
+    return (v[j0] - a0, v[j0 + 1] - a1, v[j0 + 2] - a2, v[j0 + 3] - a3, v[j0 + 4] - a4,
+            v[j0 + 5] - a5)
+
+
+@njit(cache=True, nogil=True, inline="always")
 def _forward_block(start: np.ndarray, lo: np.ndarray, fptr: np.ndarray, fwd: np.ndarray,
                    inv: np.ndarray, y: np.ndarray, b: int) -> None:
     """Rows ``J`` of a block ``b`` of six of ``U^T y = c``, in place.
@@ -177,25 +201,8 @@ def _forward_block(start: np.ndarray, lo: np.ndarray, fptr: np.ndarray, fwd: np.
     ``y[J]`` holds ``c[J]`` on entry, ``y`` before ``J`` the solution's rows.
     """
     j0 = start[b]
-    # unsigned indices: numba tests a signed one for wraparound at every load
-    p = np.uint64(fptr[b])
-    a0 = a1 = a2 = a3 = a4 = a5 = 0.0
-    for i in range(np.uint64(lo[b]), np.uint64(j0)):
-        yi = y[i]
-        a0 += fwd[p, 0] * yi
-        a1 += fwd[p, 1] * yi
-        a2 += fwd[p, 2] * yi
-        a3 += fwd[p, 3] * yi
-        a4 += fwd[p, 4] * yi
-        a5 += fwd[p, 5] * yi
-        p += np.uint64(1)
+    c0, c1, c2, c3, c4, c5 = _reduced_rhs(fwd, fptr[b], lo[b], j0, y, j0)
     # y[J] = U[J, J]^{-T} (c[J] - a), the inverse packed by rows (see BlockFactor.inv)
-    c0 = y[j0] - a0
-    c1 = y[j0 + 1] - a1
-    c2 = y[j0 + 2] - a2
-    c3 = y[j0 + 3] - a3
-    c4 = y[j0 + 4] - a4
-    c5 = y[j0 + 5] - a5
     y[j0] = inv[b, 0] * c0
     y[j0 + 1] = inv[b, 1] * c0 + inv[b, 6] * c1
     y[j0 + 2] = inv[b, 2] * c0 + inv[b, 7] * c1 + inv[b, 11] * c2
@@ -232,24 +239,8 @@ def _backward_block(start: np.ndarray, hi: np.ndarray, bptr: np.ndarray, bwd: np
     ``x[J]`` holds ``c[J]`` on entry, ``x`` after ``J`` the solution's rows.
     """
     j0 = start[b]
-    p = np.uint64(bptr[b])
-    a0 = a1 = a2 = a3 = a4 = a5 = 0.0
-    for j in range(np.uint64(j0 + BLOCK), np.uint64(hi[b])):
-        xj = x[j]
-        a0 += bwd[p, 0] * xj
-        a1 += bwd[p, 1] * xj
-        a2 += bwd[p, 2] * xj
-        a3 += bwd[p, 3] * xj
-        a4 += bwd[p, 4] * xj
-        a5 += bwd[p, 5] * xj
-        p += np.uint64(1)
+    c0, c1, c2, c3, c4, c5 = _reduced_rhs(bwd, bptr[b], j0 + BLOCK, hi[b], x, j0)
     # x[J] = U[J, J]^{-1} (c[J] - a)
-    c0 = x[j0] - a0
-    c1 = x[j0 + 1] - a1
-    c2 = x[j0 + 2] - a2
-    c3 = x[j0 + 3] - a3
-    c4 = x[j0 + 4] - a4
-    c5 = x[j0 + 5] - a5
     x[j0] = (inv[b, 5] * c5 + inv[b, 4] * c4 + inv[b, 3] * c3 + inv[b, 2] * c2
              + inv[b, 1] * c1 + inv[b, 0] * c0)
     x[j0 + 1] = (inv[b, 10] * c5 + inv[b, 9] * c4 + inv[b, 8] * c3 + inv[b, 7] * c2
