@@ -29,7 +29,8 @@ def random_envelope_matrix(n: int, kd: int, rng: np.random.Generator) -> np.ndar
     return A + np.diag(np.abs(A).sum(axis=1) + 1.0)
 
 
-@pytest.mark.parametrize(("n", "kd"), [(1, 1), (7, 2), (50, 3), (101, 9), (97, 30), (600, 24)])
+@pytest.mark.parametrize(("n", "kd"),
+                         [(1, 1), (5, 0), (7, 2), (50, 3), (101, 9), (97, 30), (600, 24)])
 def test_solves_like_lapack(n, kd):
     rng = np.random.default_rng(n + kd)
     ab = band_factor(random_envelope_matrix(n, kd, rng), kd)

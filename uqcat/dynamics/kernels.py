@@ -52,6 +52,8 @@ def envelope(ab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """
     kd1, n = ab.shape
     kd = kd1 - 1
+    if kd == 0:  # a diagonal factor
+        return np.arange(n, dtype=np.int64), np.arange(n, dtype=np.int64)
     nonzero = ab[:kd] != 0.0
     top = np.where(nonzero.any(axis=0), np.argmax(nonzero, axis=0), kd)
     first = np.maximum(np.arange(n) - (kd - top), 0).astype(np.int64)
@@ -64,12 +66,12 @@ def envelope(ab: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 BLOCK = 6
 """Rows of a whole block of :class:`BlockFactor`: the six coordinates of an ANCF cable node."""
 
-_PACK = np.array([6 * q - q * (q - 1) // 2 for q in range(BLOCK)], dtype=np.int64)
+_PACK = np.array([BLOCK * q - q * (q - 1) // 2 for q in range(BLOCK)], dtype=np.int64)
 
 
 @dataclass(frozen=True)
 class BlockFactor:
-    """The Cholesky factor ``U`` of ``A = U^T U`` by blocks of columns, for the Online loop.
+    """The Cholesky factor ``U`` of ``A = U^T U`` by blocks of columns, for the kernels.
 
     A back-substitution by blocks sums, for the rows of a block at once, the products with
     the part of the solution already known (a rectangle of ``U``: six independent sums, no
