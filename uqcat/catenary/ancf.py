@@ -111,7 +111,7 @@ def internal_force(
     Notes
     -----
     Written with batched ``matmul`` on the 4 x 4 blocks of scalars rather than ``einsum``
-    over the 12 coordinates (the statics evaluate it at every Newton step: 5 to 7 times
+    over the 12 coordinates (the statics evaluate it at every Newton step: about three times
     faster on the benchmark's 3,843 elements).
     """
     n = len(length)
@@ -121,16 +121,16 @@ def internal_force(
     rs = np.matmul(d1, blocks)  # r_s at Gauss points (n, g, 3)
     eps = 0.5 * (np.sum(rs * rs, axis=2) - 1.0)
     wl = W5[None, :] * (ea * length)[:, None]  # (n, g)
-    c = wl * eps
+    d1t_eps = d1t * (wl * eps)[:, None, :]  # (n, 4, g)
     kb4 = _bending4(length, ei)
     # L EA int eps S_s^T r_s + EI L int S_ss^T S_ss e
-    f = (np.matmul(d1t * c[:, None, :], rs) + np.matmul(kb4, blocks)).reshape(n, 12)
+    f = (np.matmul(d1t_eps, rs) + np.matmul(kb4, blocks)).reshape(n, 12)
     if not tangent:
         return f, None
     # d2U/de2 = L EA int [ (S_s^T r_s)(S_s^T r_s)^T + eps S_s^T S_s ] + bending
     g = (d1[:, :, :, None] * rs[:, :, None, :]).reshape(n, len(XI5), 12)
     k = np.matmul(g.transpose(0, 2, 1) * wl[:, None, :], g)
-    k += _blocks_to_12(np.matmul(d1t * c[:, None, :], d1) + kb4)
+    k += _blocks_to_12(np.matmul(d1t_eps, d1) + kb4)
     return f, k
 
 
@@ -164,7 +164,7 @@ def mass_matrix(length: np.ndarray, mass_per_length: np.ndarray) -> np.ndarray:
     m4[:, 1, 3] = m4[:, 3, 1] = -L[:, 0, 0] ** 2 / 140
     m4[:, 2, 3] = m4[:, 3, 2] = -11 / 210 * L[:, 0, 0]
     m4 *= (mass_per_length * length)[:, None, None]
-    return np.einsum("nab,ij->naibj", m4, np.eye(3)).reshape(len(length), 12, 12)
+    return _blocks_to_12(m4)
 
 
 def gravity_force(length: np.ndarray, mass_per_length: np.ndarray, g: float) -> np.ndarray:

@@ -137,13 +137,15 @@ class BlockFactor:
             out[ok] = ab[kd + rows[ok] - cols[ok], cols[ok]]
             return out
 
-        def rectangle(first: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray,
+        def rectangle(begin: np.ndarray, stop: np.ndarray) -> tuple[np.ndarray, np.ndarray,
                                                                     np.ndarray]:
-            counts = stop - first
+            # each block's rows (or columns) begin .. stop - 1, stacked: their pointers,
+            # their block and their index
+            counts = stop - begin
             ptr = np.zeros(nb + 1, dtype=np.int64)
             np.cumsum(counts, out=ptr[1:])
             which = np.repeat(np.arange(nb), counts)
-            other = np.repeat(first - ptr[:-1], counts) + np.arange(ptr[-1])
+            other = np.repeat(begin - ptr[:-1], counts) + np.arange(ptr[-1])
             return ptr, which, other
 
         t = np.arange(B)
