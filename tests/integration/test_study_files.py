@@ -309,7 +309,7 @@ def test_multifidelity_runs_and_cost(tmp_path):
 
 
 def test_a_batched_model_on_a_mesh_and_step_of_its_own(tmp_path):
-    from uqcat.study.cost import BATCHED_COST_RATIO
+    from uqcat.study.cost import BATCHED_COST_RATIO, REFERENCE_ENGINES
     from uqcat.study.multifidelity import build_low
 
     text = GOOD_CATENARY.replace("trials = 20", "trials = 20\n"
@@ -327,5 +327,47 @@ def test_a_batched_model_on_a_mesh_and_step_of_its_own(tmp_path):
     assert low.catenary.element_length == 1.2 and high.catenary.element_length == 0.6
     assert build_low(study, study.points[0], "b").catenary == high.catenary
     cost = estimate_cost(study, workers=1)
-    assert cost.weights["mflo-bc"] == pytest.approx(BATCHED_COST_RATIO * 0.25)
+    # measured side by side (docs/fast.md): not the element and step ratios' 0.25
+    assert cost.weights["mflo-bc"] == REFERENCE_ENGINES[(2.0, 2.0)][0] != pytest.approx(
+        BATCHED_COST_RATIO * 0.25)
     assert cost.weights["mflo-b"] == pytest.approx(BATCHED_COST_RATIO)
+    # a mesh and step without a measurement: the ratios
+    other = load_study(write(tmp_path, text.replace("dt_s = 2e-3", "dt_s = 1e-3"), "o.toml"))
+    assert estimate_cost(other, workers=1).weights["mflo-bc"] == pytest.approx(
+        BATCHED_COST_RATIO * 0.5)
+
+
+def test_check_predicts_the_allocation_of_the_reference_batched_engines(tmp_path, capsys):
+    from uqcat.cli import main
+    from uqcat.study.cost import REFERENCE_ENGINES, WORKER_SLOWDOWN, predicted_allocation
+    from uqcat.uq.multifidelity import mfmc_ratios
+
+    text = GOOD_CATENARY.replace("trials = 20", "trials = 40\n"
+                                 "[analysis.multifidelity]\npilot = 10\nmax_ratio = 25\n"
+                                 "[analysis.multifidelity.models.b]\nkind = \"batched\"\n"
+                                 "[analysis.multifidelity.models.bc]\nkind = \"batched\"\n"
+                                 "element_length_m = 1.2\ndt_s = 2e-3\n"
+                                 "[execution]\nworkers = 2")
+    study = load_study(write(tmp_path, text))
+    sizes = predicted_allocation(study)
+    (w1, r1), (w2, r2) = REFERENCE_ENGINES[(1.0, 1.0)], REFERENCE_ENGINES[(2.0, 2.0)]
+    # the coarse engine's MFMC ratio (75) is above the cap, the fine one's (5.7) between
+    # the pilot's and the cap
+    assert mfmc_ratios([r1, r2], [w1, w2])[1] > 25
+    assert sizes["bc"] == 25 * 40 and 10 < sizes["b"] < 25 * 40
+    cost = estimate_cost(study)
+    assert not cost.upper_bound and cost.predicted == {"mflo-b": 1000, "mflo-bc": 1000}
+    assert cost.runs_by_part["mflo-b"] == sizes["b"]
+    assert cost.weights == {"mflo-b": w1, "mflo-bc": w2}
+    assert cost.slowdown == WORKER_SLOWDOWN
+    runs = 40 + sizes["b"] * w1 + 1000 * w2 + 1 + 3  # exact, low-fidelity, nominal, spectra
+    assert cost.seconds == pytest.approx(runs * cost.seconds_per_run * WORKER_SLOWDOWN / 2)
+    # the same for --trials on the command line, which scales the allocation
+    assert main(["check", str(study.path), "--trials", "20"]) == 0
+    out = capsys.readouterr().out
+    assert "mflo-batched" not in out and "mflo-bc 500" in out and "at most 500" in out
+    assert "estimated time: at most" not in out
+    # a mesh without a reference: the allocation is counted at its bound
+    other = load_study(write(tmp_path, text.replace("1.2", "0.9"), "o.toml"))
+    assert predicted_allocation(other) is None
+    assert estimate_cost(other).upper_bound

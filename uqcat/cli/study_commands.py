@@ -40,17 +40,22 @@ def _add_check(p: argparse.ArgumentParser) -> None:
     p.add_argument("--measure", action="store_true",
                    help="time one model run instead of using the solver's documented cost")
     p.add_argument("--workers", type=int, help="workers for the time estimate")
+    p.add_argument("--trials", type=int,
+                   help="the number of trials `uqcat run --trials` would use (Sobol': the "
+                        "base sample size)")
     p.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 @command("check", _add_check)
 def _check(args: argparse.Namespace) -> int:
-    from ..study import estimate_cost, load_study
+    from ..study import estimate_cost, load_study, with_trials
     from ..study.execution import check_execution
 
     study = load_study(args.study)
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers: must be at least 1, got {args.workers}")
+    if args.trials is not None:
+        study = with_trials(study, args.trials)
     check_execution(study.execution["backend"], study.execution["scheduler"],
                     source=f"{study.path}: execution")
     cost = estimate_cost(study, measure=args.measure, workers=args.workers)
@@ -60,7 +65,8 @@ def _check(args: argparse.Namespace) -> int:
                           "seconds_per_run": cost.seconds_per_run,
                           "per_run_source": cost.per_run_source, "workers": cost.workers,
                           "estimated_s": cost.seconds, "upper_bound": cost.upper_bound,
-                          "weights": cost.weights}))
+                          "weights": cost.weights, "slowdown": cost.slowdown,
+                          "predicted_at_most": cost.predicted}))
         return EXIT_OK
     print(f"# {study.path}: valid")
     print(_toml(study.resolved()))
@@ -73,6 +79,13 @@ def _check(args: argparse.Namespace) -> int:
     print(f"# per run: {cost.seconds_per_run:.3g} s ({cost.per_run_source})")
     for part, weight in cost.weights.items():
         print(f"#   a run of {part}: {weight:.2g} of that")
+    if cost.slowdown != 1.0:
+        print(f"#   each of {cost.workers} workers {cost.slowdown:g} times slower than one alone "
+              "(the memory bandwidth they share)")
+    if cost.predicted:
+        print("# low-fidelity runs predicted from the reference correlations of nu "
+              "(scenario (d), docs/fast.md); the pilot decides them: "
+              + ", ".join(f"{p} at most {n}" for p, n in cost.predicted.items()))
     print(f"# estimated time: {bound}{_duration(cost.seconds)} with {cost.workers} worker(s)")
     return EXIT_OK
 

@@ -9,14 +9,27 @@ import numpy as np
 
 from .definition import SOLVER_REFERENCE, SOLVER_SECONDS, Study, runs_per_point
 
-__all__ = ["BATCHED_COST_RATIO", "CostEstimate", "estimate_cost", "low_cost_ratio",
-           "runs_per_point"]
+__all__ = ["BATCHED_COST_RATIO", "REFERENCE_ENGINES", "WORKER_SLOWDOWN", "CostEstimate",
+           "estimate_cost", "low_cost_ratio", "predicted_allocation", "runs_per_point"]
 
 #: Cost of a batched-engine trial against an exact one, everything included: 7.14 s against
 #: 21.2 s wall on 100 trials of scenario (d) on the 20-span benchmark, the whole catenary
 #: computed, side by side in one run of ``benchmarks/lowfi_vs_exact.py`` (docs/fast.md; the
 #: exact solver with ``K_eff``'s factor read by blocks)
 BATCHED_COST_RATIO = 0.337
+
+#: The batched engines measured side by side with the exact solver on the same 100 installed
+#: catenaries of scenario (d) (``benchmarks/lowfi_vs_exact.py``, docs/fast.md), keyed by the
+#: engine's element length and time step as multiples of the study's: the cost of a trial
+#: against an exact one (wall, everything included) and the correlation of nu with the exact
+#: solver's. ``uqcat check`` predicts an allocation from them; the run's pilot decides it.
+REFERENCE_ENGINES = {(1.0, 1.0): (BATCHED_COST_RATIO, 0.99906),
+                     (2.0, 2.0): (0.092, 0.98859)}
+
+#: Time of a catenary trial on each of several workers against one worker alone: two workers
+#: on the 2-core machine each ran 1.19 times slower (the memory bandwidth they share;
+#: ``benchmarks/study_throughput.py``, docs/runs/study_throughput.txt)
+WORKER_SLOWDOWN = 1.19
 
 
 @dataclass
@@ -31,12 +44,16 @@ class CostEstimate:
     upper_bound: bool = False
     #: cost of a run of a part relative to ``seconds_per_run`` (1 when absent)
     weights: dict[str, float] = field(default_factory=dict)
+    #: time of a run on each of ``workers`` workers against one worker alone
+    slowdown: float = 1.0
+    #: the low-fidelity parts whose runs are a predicted allocation, with their upper bounds
+    predicted: dict[str, int] = field(default_factory=dict)
 
     @property
     def seconds(self) -> float:
         """Estimated wall time of the whole study [s]."""
         runs = sum(n * self.weights.get(part, 1.0) for part, n in self.runs_by_part.items())
-        return runs * self.seconds_per_run / max(1, self.workers)
+        return runs * self.seconds_per_run * self.slowdown / max(1, self.workers)
 
 
 def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = None
@@ -47,7 +64,11 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
     (``(n_spans / 20)^1.5 * (300 km/h / speed) * (1 ms / dt)``, the measured growth with the
     model length) for
     catenary studies, or measured with one run (``measure=True``; always for analytic models,
-    which cost microseconds).
+    which cost microseconds). Several workers each run a catenary trial
+    :data:`WORKER_SLOWDOWN` times slower than one alone. The low-fidelity trials of a
+    Monte Carlo study that its pilot allocates are predicted by :func:`predicted_allocation`
+    where every model is a batched engine of :data:`REFERENCE_ENGINES`, and counted at their
+    upper bound (``max_ratio`` times the exact trials) otherwise.
     """
     per_point = runs_per_point(study)
     points = study.points
@@ -76,6 +97,7 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
         per = (time.perf_counter() - t0) / reps
         source = "measured with one run" if study.is_catenary else f"measured ({reps} runs)"
     weights = {}
+    predicted: dict[str, int] = {}
     mf = study.analysis.multifidelity
     sobol = study.analysis.method == "sobol"
     if mf is not None and sobol:
@@ -87,12 +109,78 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
 
         for name in mf["models"]:
             weights[part_name(name)] = low_cost_ratio(study, name)
+        sizes = predicted_allocation(study)
+        if sizes is not None:
+            for name, n in sizes.items():
+                if mf["models"][name]["trials"] is None:
+                    part = part_name(name)
+                    predicted[part] = runs_by_part[part]
+                    runs_by_part[part] = n * len(points)
+            runs = sum(runs_by_part.values())
     upper = study.analysis.method == "sequential" or (
-        mf is not None and not sobol
+        mf is not None and not sobol and not predicted
         and any(m["trials"] is None for m in mf["models"].values()))
+    slowdown = WORKER_SLOWDOWN if study.is_catenary and min(workers, len(points) * runs) > 1 \
+        else 1.0
     return CostEstimate(runs=runs, runs_by_part=runs_by_part, seconds_per_run=per,
                         per_run_source=source, workers=workers, upper_bound=upper,
-                        weights=weights)
+                        weights=weights, slowdown=slowdown, predicted=predicted)
+
+
+def _reference(study: Study, name: str) -> tuple[float, float] | None:
+    """(cost ratio, correlation of nu) of a batched model of :data:`REFERENCE_ENGINES`."""
+    spec = study.analysis.multifidelity["models"][name]  # type: ignore[index]
+    if spec["kind"] != "batched":
+        return None
+    h = study.catenary_at(study.points[0]).element_length
+    key = (round((spec.get("element_length_m") or h) / h, 6),
+           round((spec.get("dt_s") or study.model.dt_s) / study.model.dt_s, 6))
+    return REFERENCE_ENGINES.get(key)
+
+
+def predicted_allocation(study: Study) -> dict[str, int] | None:
+    """Trials of each low-fidelity model that the pilot of a Monte Carlo study would choose.
+
+    The allocation of :func:`uqcat.uq.multifidelity.allocate`, with the study's estimator,
+    exact trials and ``max_ratio``, computed on a Gaussian pilot whose correlations are those
+    of :data:`REFERENCE_ENGINES` (the low-fidelity models among themselves as if each were
+    the one above it plus independent noise, ``rho_jk = rho_k / rho_j``: 0.98952 for the two
+    batched engines, 0.98896 measured) and at their reference cost ratios. It is a
+    prediction for a study like scenario (d) with nu among ``allocate_for``; the run
+    allocates from its own pilot.
+
+    Returns
+    -------
+    dict or None
+        Trials by model name (fixed trials as given), or None when a model has no reference
+        (not a batched engine of :data:`REFERENCE_ENGINES`).
+    """
+    from ..uq.multifidelity import allocate
+    from .multifidelity import model_names
+
+    mf = study.analysis.multifidelity
+    if mf is None or study.analysis.method != "monte_carlo":
+        return None
+    names = model_names(mf)
+    refs = [_reference(study, name) for name in names]
+    if any(r is None for r in refs):
+        return None
+    w = [r[0] for r in refs]  # type: ignore[index]
+    rho = np.array([1.0] + [r[1] for r in refs])  # type: ignore[index]
+    C = np.minimum.outer(rho, rho) / np.maximum.outer(rho, rho)
+    Z = np.random.default_rng(0).standard_normal((4000, rho.size))
+    Z -= Z.mean(axis=0)
+    Z = Z @ np.linalg.inv(np.linalg.cholesky(np.cov(Z.T)).T)  # sample covariance exactly I
+    P = Z @ np.linalg.cholesky(C).T
+    n0 = int(study.analysis.trials)  # type: ignore[arg-type]
+    alloc = allocate(P, w, n_hi=n0, estimator=mf["estimator"], max_ratio=mf["max_ratio"])
+    pilot = min(int(mf["pilot"]), n0)
+    out = {}
+    for k, name in enumerate(names):
+        fixed = mf["models"][name]["trials"]
+        out[name] = (int(fixed) if fixed is not None
+                     else int(alloc.n[k + 1]) if alloc.used[k] else pilot)
+    return out
 
 
 def low_cost_ratio(study: Study, name: str) -> float:
@@ -100,12 +188,15 @@ def low_cost_ratio(study: Study, name: str) -> float:
 
     For the model ``name`` of ``[analysis.multifidelity]``: a coarse catenary in proportion to the
     number of elements and of time steps (measured on the benchmark: 0.30 for 1.2 m and 2 ms
-    against 0.6 m and 1 ms, where this gives 0.25); the batched engine by
-    :data:`BATCHED_COST_RATIO`, times the same proportion on a mesh or step of its own; an
-    analytic model by its ``sleep_s``
+    against 0.6 m and 1 ms, where this gives 0.25); the batched engine by its measured cost
+    in :data:`REFERENCE_ENGINES`, else by :data:`BATCHED_COST_RATIO` times the same
+    proportion on a mesh or step of its own; an analytic model by its ``sleep_s``
     against the study model's (1 when neither sleeps).
     """
     spec = study.analysis.multifidelity["models"][name]  # type: ignore[index]
+    ref = _reference(study, name)
+    if ref is not None:
+        return ref[0]
     ratio = BATCHED_COST_RATIO if spec["kind"] == "batched" else 1.0
     if spec["kind"] in ("coarse", "batched"):
         if spec.get("element_length_m") is not None:
