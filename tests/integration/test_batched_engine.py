@@ -108,3 +108,64 @@ def test_dropper_spacing_is_refused_naming_the_exact_solver(small):
     with pytest.raises(ValueError, match="offline-online"):
         InstalledCatenaryModel(cat, panto, {"dropper_spacing": 0.02}, **OPERATION,
                                solver="batched")
+
+
+STUDY_ON_THE_ENGINE = f"""
+[study]
+name = "on-the-engine"
+seed = 4
+[model]
+catenary = "{(ROOT / 'models/catenary/benchmark.toml').as_posix()}"
+pantograph = "{(ROOT / 'models/pantograph/benchmark.toml').as_posix()}"
+n_spans = 3
+element_length_m = 1.2
+dt_s = 2e-3
+solver = "batched"
+[operation]
+speed_kmh = 300
+uplift_n = 168.47
+[errors]
+dropper_length = 6.6e-3
+support_height = 0.02
+[analysis]
+method = "monte_carlo"
+trials = 5
+[report]
+spectra_trials = 1
+figures = false
+[execution]
+workers = 2
+"""
+
+
+def test_a_study_on_the_engine_runs_its_trials_on_it(tmp_path):
+    """A whole study on the batched engine: its trials are the engine's outputs, its
+    nominal run the exact solver's on the same mesh and step; spacing errors are refused
+    naming the key."""
+    import json
+
+    from uqcat.cli import main
+    from uqcat.model.simulation import simulate
+    from uqcat.study import StudyError, load_study
+    from uqcat.uq.ledger import read_ledger
+
+    path = tmp_path / "s.toml"
+    path.write_text(STUDY_ON_THE_ENGINE)
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--out", str(out), "--quiet"]) == 0
+    study = load_study(path)
+    model = study.build_model(study.points[0])
+    assert model.solver == "batched" and model.dt == 2e-3
+    data = read_ledger(out / "ledger-p000-mc.sqlite")
+    assert data.n_trials == 5
+    assert np.allclose(data.Y, model(data.X), rtol=1e-12, atol=1e-12, equal_nan=True)
+    s = json.loads((out / "summary.json").read_text())
+    assert s["definition"]["model"]["solver"] == "batched"
+    nominal = simulate(study.catenary_at(study.points[0]), study._pantograph,
+                       speed_kmh=300.0, uplift_n=168.47, solver="offline-online", dt=2e-3)
+    assert s["points"][0]["nominal"]["nu"] == pytest.approx(nominal.metrics["nu"], rel=1e-12)
+    path.write_text(STUDY_ON_THE_ENGINE.replace("support_height = 0.02",
+                                                "dropper_spacing = 0.02"))
+    with pytest.raises(StudyError, match=r"model\.solver: 'batched' keeps the nominal mesh.*"
+                                         r"offline-online"):
+        load_study(path)

@@ -61,8 +61,9 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
     """Number of model runs and an estimate of the wall time.
 
     The per-run cost is :data:`SOLVER_SECONDS` scaled by the model size
-    (``(n_spans / 20)^1.5 * (300 km/h / speed) * (1 ms / dt)``, the measured growth with the
-    model length) for
+    (``(n_spans / 20)^1.5 * (300 km/h / speed) * (1 ms / dt) * (0.6 m / element length)``,
+    the measured growth with the model length; a study on the batched engine on a mesh and
+    step of :data:`REFERENCE_ENGINES` by its measured cost) for
     catenary studies, or measured with one run (``measure=True``; always for analytic models,
     which cost microseconds). Several workers each run a catenary trial
     :data:`WORKER_SLOWDOWN` times slower than one alone. The low-fidelity trials of a
@@ -79,11 +80,19 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
         n_spans = study.catenary_at(points[0]).layout.n_spans
         speed = float(np.mean(study.speeds))
         ref = SOLVER_REFERENCE
-        scale = ((n_spans / ref["n_spans"]) ** 1.5 * (ref["speed_kmh"] / speed)
-                 * (ref["dt_s"] / study.model.dt_s))
-        per = SOLVER_SECONDS[study.model.solver] * scale
-        source = (f"{SOLVER_SECONDS[study.model.solver]:g} s per run of the 20-span benchmark "
-                  f"with the {study.model.solver} solver, scaled to {n_spans} spans and "
+        h = study.catenary_at(points[0]).element_length
+        engine = REFERENCE_ENGINES.get((round(h / ref["element_length_m"], 6),
+                                        round(study.model.dt_s / ref["dt_s"], 6)))
+        scale = (n_spans / ref["n_spans"]) ** 1.5 * (ref["speed_kmh"] / speed)
+        if study.model.solver == "batched" and engine is not None:
+            base = SOLVER_SECONDS["offline-online"] * engine[0]  # measured on this mesh
+        else:
+            base = SOLVER_SECONDS[study.model.solver]
+            scale *= (ref["dt_s"] / study.model.dt_s) * (ref["element_length_m"] / h)
+        per = base * scale
+        source = (f"{base:.3g} s per run of the 20-span benchmark with the "
+                  f"{study.model.solver} solver on {h:g} m elements and a "
+                  f"{study.model.dt_s * 1e3:g} ms step, scaled to {n_spans} spans and "
                   f"{speed:g} km/h")
     else:
         model = study.build_model(points[0])
@@ -97,6 +106,12 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
         per = (time.perf_counter() - t0) / reps
         source = "measured with one run" if study.is_catenary else f"measured ({reps} runs)"
     weights = {}
+    if study.is_catenary and not measure and study.model.solver == "batched":
+        # its nominal run and spectra are the exact solver's on the same mesh and step
+        exact = (SOLVER_SECONDS["offline-online"] * (n_spans / ref["n_spans"]) ** 1.5
+                 * (ref["speed_kmh"] / speed) * (ref["dt_s"] / study.model.dt_s)
+                 * (ref["element_length_m"] / h))
+        weights.update({part: exact / per for part in ("nominal", "spectra")})
     predicted: dict[str, int] = {}
     mf = study.analysis.multifidelity
     sobol = study.analysis.method == "sobol"

@@ -34,7 +34,7 @@ from ..model.files import (
 
 ANALYTIC_KINDS = ("ishigami", "sobol_g", "linear_gaussian", "monomial")
 MODEL_KINDS = ("catenary", *ANALYTIC_KINDS)
-SOLVERS = ("offline-online", "direct")
+SOLVERS = ("offline-online", "direct", "batched")
 ANALYSIS_METHODS = ("monte_carlo", "sequential", "sobol", "pce")
 DESIGN_RULES = ("random", "lhs", "sobol", "halton")
 NESTED_RULES = ("random", "sobol", "halton")  # the first N rows of M are the N-row design
@@ -55,10 +55,12 @@ DEFAULT_CATENARY_OUTPUTS = ("nu", "t_cl_percent", "dz_max_mm", "f_max_n", "ss_ma
 #: with one worker, ``benchmarks/study_throughput.py`` (the factor of ``K_eff`` read by
 #: blocks; 39.5 s before, in a slow period of the machine, whose speed varies by a third
 #: between minutes); direct 85 s from ``benchmarks/simulate.py`` in a fast period, scaled
-#: by the factor 2.8 between that period and the slow one.
+#: by the factor 2.8 between that period and the slow one; batched, the batched
+#: low-fidelity engine, by its cost against the exact solver measured side by side
+#: (``uqcat.study.cost.REFERENCE_ENGINES``, docs/fast.md).
 #: ``uqcat check --measure`` times one run instead.
-SOLVER_SECONDS = {"offline-online": 21.7, "direct": 240.0}
-SOLVER_REFERENCE = {"n_spans": 20, "speed_kmh": 300.0, "dt_s": 1e-3}
+SOLVER_SECONDS = {"offline-online": 21.7, "direct": 240.0, "batched": 21.7 * 0.337}
+SOLVER_REFERENCE = {"n_spans": 20, "speed_kmh": 300.0, "dt_s": 1e-3, "element_length_m": 0.6}
 
 
 class StudyError(ModelFileError):
@@ -880,6 +882,11 @@ def _check_low_fidelity_errors(study: Study) -> None:
 
     mf = study.analysis.multifidelity
     moving = "dropper_spacing" in study.errors.distributions
+    if moving and study.model.solver == "batched":
+        raise StudyError(
+            f"{study.path}: model.solver: 'batched' keeps the nominal mesh and cannot move "
+            "droppers (errors.dropper_spacing); use solver = 'offline-online' (the exact "
+            "solver) for dropper spacing errors")
     if mf is None or not moving:
         return
     for name, spec in mf["models"].items():

@@ -319,8 +319,11 @@ def _spectra(study: Study, point: Point, model: Any, X: np.ndarray, n_trials: in
     from ..uq.runner import map_calls
 
     cat = study.catenary_at(point)
+    # the batched engine computes outputs, not trajectories: its study's nominal run and
+    # spectra are the exact solver's on the same mesh and step
+    solver = "offline-online" if study.model.solver == "batched" else study.model.solver
     kw = {"speed_kmh": point.speed_kmh, "uplift_n": point.uplift_n,
-          "solver": study.model.solver, "dt": study.model.dt_s}
+          "solver": solver, "dt": study.model.dt_s}
     calls = [(cat, study._pantograph, kw, None)]
     calls += [(cat, study._pantograph, kw, model.space.deviations(x)) for x in X[:n_trials]]
     nominal, *runs = map_calls(_spectrum_run, calls, **execution)
