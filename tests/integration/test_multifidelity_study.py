@@ -166,6 +166,35 @@ def test_check_counts_the_allocation_as_an_upper_bound(analytic, capsys):
     assert "mflo-x4 3000" in text and "mflo-x3 400" in text and "at most" in text
 
 
+def test_a_given_cost_ratio_makes_the_allocation(tmp_path_factory, capsys):
+    """The allocation uses a model's given cost ratio instead of the pilot's measured one,
+    and records both; check counts the model at it; a bad value names the key."""
+    from uqcat.study import StudyError, estimate_cost, load_study
+    from uqcat.study.multifidelity import paired
+    from uqcat.uq.multifidelity import allocate
+
+    text = ANALYTIC.replace("sleep_s = 0.0004", "sleep_s = 0.0004\ncost_ratio = 0.25")
+    study, out = _run(tmp_path_factory, "given", text)
+    hi, x3, x4 = _ledgers(out, ["mc", "mflo-x3", "mflo-x4"])
+    stored = json.loads(hi.metadata["mf_allocation"])
+    assert stored["models"] == ["x3", "x4"]
+    assert stored["cost_ratios"][1] == 0.25 and stored["pilot_cost_ratios"][1] < 0.25
+    assert stored["cost_ratios"][0] == stored["pilot_cost_ratios"][0]  # x3: measured
+    again = allocate([paired([hi, x3, x4], "y", 20)], stored["cost_ratios"], n_hi=30,
+                     max_ratio=100)
+    assert again.used[1] and stored["n"][2] == again.n[2] == x4.n_trials
+    # the measured ratio (about 0.1) allocates more of x4
+    cheaper = allocate([paired([hi, x3, x4], "y", 20)], stored["pilot_cost_ratios"],
+                       n_hi=30, max_ratio=100)
+    assert cheaper.n[2] > x4.n_trials
+    assert estimate_cost(load_study(study)).weights["mflo-x4"] == 0.25
+    capsys.readouterr()
+    bad = study.with_name("bad.toml")
+    bad.write_text(text.replace("cost_ratio = 0.25", "cost_ratio = -1"))
+    with pytest.raises(StudyError, match=r"bad\.toml.*models\.x4\.cost_ratio.*-1"):
+        load_study(bad)
+
+
 def test_a_coarse_and_a_batched_catenary_as_control_variates(catenary):
     from uqcat.uq.multifidelity import mf_estimate
 

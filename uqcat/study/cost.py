@@ -180,7 +180,7 @@ def predicted_allocation(study: Study) -> dict[str, int] | None:
     refs = [_reference(study, name) for name in names]
     if any(r is None for r in refs):
         return None
-    w = [r[0] for r in refs]  # type: ignore[index]
+    w = [low_cost_ratio(study, name) for name in names]
     rho = np.array([1.0] + [r[1] for r in refs])  # type: ignore[index]
     C = np.minimum.outer(rho, rho) / np.maximum.outer(rho, rho)
     Z = np.random.default_rng(0).standard_normal((4000, rho.size))
@@ -201,7 +201,8 @@ def predicted_allocation(study: Study) -> dict[str, int] | None:
 def low_cost_ratio(study: Study, name: str) -> float:
     """Cost of a run of a low-fidelity model against an exact one, before it is measured.
 
-    For the model ``name`` of ``[analysis.multifidelity]``: a coarse catenary in proportion to the
+    For the model ``name`` of ``[analysis.multifidelity]``: its ``cost_ratio`` if given; a
+    coarse catenary in proportion to the
     number of elements and of time steps (measured on the benchmark: 0.30 for 1.2 m and 2 ms
     against 0.6 m and 1 ms, where this gives 0.25); the batched engine by its measured cost
     in :data:`REFERENCE_ENGINES`, else by :data:`BATCHED_COST_RATIO` times the same
@@ -209,6 +210,8 @@ def low_cost_ratio(study: Study, name: str) -> float:
     against the study model's (1 when neither sleeps).
     """
     spec = study.analysis.multifidelity["models"][name]  # type: ignore[index]
+    if spec.get("cost_ratio") is not None:
+        return float(spec["cost_ratio"])
     ref = _reference(study, name)
     if ref is not None:
         return ref[0]

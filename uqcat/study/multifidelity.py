@@ -197,6 +197,7 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
                                     "[analysis.multifidelity.models.coarse]")
         for name in list(mt.data):
             m, mk = _model_table(mt, name, kind)
+            cost_ratio = _cost_ratio(m)
             if mk == "coarse":
                 models[name] = _parse_coarse(m, trials, flat=False)
             elif mk == "batched":
@@ -205,7 +206,10 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
                 m.used.add("kind")
                 m.finish()
             else:
-                models[name] = _parse_analytic(m, trials, kind, model_params)
+                models[name] = _parse_analytic(m, trials, kind, model_params,
+                                               skip=("cost_ratio",))
+            if cost_ratio is not None:
+                models[name]["cost_ratio"] = cost_ratio
             mt.used.add(name)
         mt.finish()
     estimator = t.string("estimator", "mfmc", choices=ESTIMATORS)
@@ -327,6 +331,13 @@ def _names(t: Any, key: str, default: list[str], outputs: Sequence[str]) -> list
         raise t.error(key, f"expected a list of the study's outputs ({', '.join(outputs)}), "
                            f"got {v!r}")
     return list(v)
+
+
+def _cost_ratio(t: Any) -> float | None:
+    """``cost_ratio`` of a model table: its cost against an exact trial for the allocation."""
+    if "cost_ratio" not in t.data:
+        return None
+    return t.number("cost_ratio", positive=True)
 
 
 def _trials(t: Any, trials: int) -> int | None:
@@ -544,7 +555,9 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
         datas = [read_ledger(main)] + [
             read_ledger(ledger_path(out_dir, point.index, part_name(n))) for n in names]
         c0 = _mean_cost(datas[0], pilot)
-        w = [_mean_cost(d, pilot) / c0 for d in datas[1:]]
+        measured = [_mean_cost(d, pilot) / c0 for d in datas[1:]]
+        w = [cfg["models"][n].get("cost_ratio") or x for n, x in zip(names, measured,
+                                                                      strict=True)]
         pilots = [P for P in (paired(datas, o, pilot) for o in cfg["allocate_for"])
                   if P.shape[0] >= 4]
         if not pilots or not all(np.isfinite(w)) or not all(x > 0 for x in w):
@@ -562,10 +575,13 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
                 sizes[name] = int(alloc.n[k + 1]) if alloc.used[k] else pilot
         set_meta(main, "mf_allocation", {
             "models": names, "n": [n0, *sizes.values()], "ratios": list(alloc.ratios),
-            "used": list(alloc.used), "pilot_cost_ratios": w,
+            "used": list(alloc.used), "pilot_cost_ratios": measured, "cost_ratios": w,
             "variance_ratio": alloc.variance_ratio})
         say(f"point {point.index + 1}: allocation " + ", ".join(
-            f"{n} {sizes[n]} (w = {x:.3g})" for n, x in zip(names, w, strict=True)))
+            f"{n} {sizes[n]} (w = {x:.3g}"
+            + (f" given, {m:.3g} in the pilot)" if cfg["models"][n].get("cost_ratio")
+               else ")")
+            for n, x, m in zip(names, w, measured, strict=True)))
     run("mc", model, _design(study, model, n0))
     for name in names:
         run(part_name(name), lows[name], _design(study, model, sizes[name]))
