@@ -225,7 +225,10 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
                     f"(<code>uqcat.uq.multifidelity</code>, estimator "
                     f"{html.escape(str(mf_cfg.get('estimator')))}): estimate ± standard "
                     "error, against the exact trials alone, the number of exact trials the "
-                    "estimate is worth and the run's cost in exact trials.</p>")
+                    "estimate is worth, the run's cost in exact trials and their ratio (what "
+                    "an exact trial of cost buys). The worth is the ratio of two estimated "
+                    "standard errors: at a few tens of exact trials it moves by a factor of "
+                    "two between runs (docs/reproduction.md).</p>")
         rows = []
         for p in points:
             for n in names:
@@ -240,10 +243,13 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
                                  f"{_fmt(r['hi_only'])} ± {_fmt(r['hi_only_std_error'], 2)}",
                                  f"{_fmt(r['estimate'])} ± {_fmt(r['std_error'], 2)}",
                                  b["n_hi"], r["equivalent_hi_trials"],
-                                 b["cost_exact_equivalents"]])
+                                 b["cost_exact_equivalents"],
+                                 None if r["equivalent_hi_trials"] is None else
+                                 r["equivalent_hi_trials"] / b["cost_exact_equivalents"]])
         body.append(_table(["point", "output", "statistic", "low-fidelity models",
                             "exact trials alone", "multifidelity", "exact",
-                            "worth exact trials", "cost in exact trials"], rows, left=4))
+                            "worth exact trials", "cost in exact trials", "worth per cost"],
+                           rows, left=4))
 
     # PDFs (Figs. 11-14) -----------------------------------------------------------------
     body.append("<h2>Probability density functions (Figs. 11-14)</h2>")
