@@ -227,8 +227,9 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
                     "error, against the exact trials alone, the number of exact trials the "
                     "estimate is worth, the run's cost in exact trials and their ratio (what "
                     "an exact trial of cost buys). The worth is the ratio of two estimated "
-                    "standard errors: at a few tens of exact trials it moves by a factor of "
-                    "two between runs (docs/reproduction.md).</p>")
+                    "standard errors, and at a few tens of exact trials that of a standard "
+                    "deviation is noisy (docs/reproduction.md: a factor of two with ten "
+                    "low-fidelity trials more or fewer).</p>")
         rows = []
         for p in points:
             for n in names:
