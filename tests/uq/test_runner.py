@@ -203,3 +203,28 @@ def test_trials_in_the_run_s_own_process_use_one_blas_thread():
             pytest.skip("no BLAS library loaded")
         res = run_trials(_BlasThreads(), np.zeros((4, 1)), workers=1)
     assert np.all(res.Y == 1.0)
+
+
+class _Batched:
+    """Ishigami that also returns the size of the call each row was evaluated in."""
+
+    preferred_chunk_size = 8
+
+    def __init__(self):
+        self.inner = Ishigami()
+        self.input_names = self.inner.input_names
+        self.output_names = ("y", "call_size")
+        self.distribution = self.inner.distribution
+
+    def __call__(self, X):
+        y = self.inner(X)[:, 0]
+        return np.column_stack([y, np.full(len(X), float(len(X)))])
+
+
+def test_a_batched_model_gets_its_batch_whatever_the_workers():
+    X = _design(60)
+    one = run_trials(_Batched(), X)
+    two = run_trials(_Batched(), X, workers=2, backend="loky")
+    assert one.n_chunks == two.n_chunks == 8  # 7 batches of 8 and one of 4
+    assert np.array_equal(one.Y, two.Y)
+    assert np.array_equal(one.Y[:, 1], np.r_[np.full(56, 8.0), np.full(4, 4.0)])

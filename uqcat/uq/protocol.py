@@ -8,8 +8,9 @@ A model is any picklable callable with
 
 The runner calls it on a whole chunk of trials at once. A model that evaluates many rows
 together for less than their separate cost (a batched engine) may say how many it wants per
-call with an optional ``preferred_chunk_size: int | None``; the runner's default chunks are
-then at least that large. A heavy model (a catenary mesh, its
+call with an optional ``preferred_chunk_size: int | None``; the runner's chunks are then
+that large, whatever the number of workers, so that the rows evaluated together (and so the
+last bits of a batched computation) depend on the design alone. A heavy model (a catenary mesh, its
 factorisations, the offline stage) should pickle lightly — hold its *specification* only —
 and build the expensive state lazily, once per worker process, through
 :func:`uqcat.worker_cache.worker_cache`.

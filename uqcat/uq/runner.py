@@ -426,8 +426,9 @@ def run_trials(
     scheduler : str, distributed.Client or cluster, optional
         For ``backend="dask"``: where to run (default: a LocalCluster started for the run).
     chunk_size : int, optional
-        Trials per chunk (default :func:`default_chunk_size`). A chunk is the unit of work, of
-        failure isolation and of ledger commits.
+        Trials per chunk (default :func:`default_chunk_size`; a model's
+        ``preferred_chunk_size`` if it has one). A chunk is the unit of work, of failure
+        isolation and of ledger commits.
     ledger : Ledger or path, optional
         Commit each finished chunk there. A path opens a ledger with no study definition or
         seed; open a :class:`~uqcat.uq.ledger.Ledger` yourself to record them.
@@ -494,9 +495,11 @@ def run_trials(
                 n_resumed = data.n_trials
         todo = np.flatnonzero(status == "pending")
         workers = cap_workers(workers, max(1, todo.size), backend, scheduler)
-        preferred = int(getattr(model, "preferred_chunk_size", None) or 1)  # a batched model
-        size = chunk_size or max(default_chunk_size(todo.size, workers),
-                                 min(preferred, max(1, todo.size)))
+        # a batched model gets its batch per chunk, whatever the number of workers: the rows
+        # computed together, and so the outputs' last bits, depend on the design alone
+        preferred = int(getattr(model, "preferred_chunk_size", None) or 1)
+        size = chunk_size or (preferred if preferred > 1
+                              else default_chunk_size(todo.size, workers))
         if size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
         chunks = [todo[i : i + size] for i in range(0, todo.size, size)]
