@@ -7,16 +7,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .definition import SOLVER_REFERENCE, SOLVER_SECONDS, Study, runs_per_point
+from .definition import (
+    BATCHED_COST_RATIO,
+    SOLVER_REFERENCE,
+    SOLVER_SECONDS,
+    Study,
+    runs_per_point,
+)
 
 __all__ = ["BATCHED_COST_RATIO", "REFERENCE_ENGINES", "WORKER_SLOWDOWN", "CostEstimate",
            "estimate_cost", "low_cost_ratio", "predicted_allocation", "runs_per_point"]
-
-#: Cost of a batched-engine trial against an exact one, everything included: 7.14 s against
-#: 21.2 s wall on 100 trials of scenario (d) on the 20-span benchmark, the whole catenary
-#: computed, side by side in one run of ``benchmarks/lowfi_vs_exact.py`` (docs/fast.md; the
-#: exact solver with ``K_eff``'s factor read by blocks)
-BATCHED_COST_RATIO = 0.337
 
 #: The batched engines measured side by side with the exact solver on the same 100 installed
 #: catenaries of scenario (d) (``benchmarks/lowfi_vs_exact.py``, docs/fast.md), keyed by the
@@ -81,15 +81,16 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
         speed = float(np.mean(study.speeds))
         ref = SOLVER_REFERENCE
         h = study.catenary_at(points[0]).element_length
-        engine = REFERENCE_ENGINES.get((round(h / ref["element_length_m"], 6),
-                                        round(study.model.dt_s / ref["dt_s"], 6)))
+        engine = _engine(h / ref["element_length_m"], study.model.dt_s / ref["dt_s"])
         scale = (n_spans / ref["n_spans"]) ** 1.5 * (ref["speed_kmh"] / speed)
+        mesh = (ref["dt_s"] / study.model.dt_s) * (ref["element_length_m"] / h)
+        exact = SOLVER_SECONDS["offline-online"] * scale * mesh  # an exact run of this model
         if study.model.solver == "batched" and engine is not None:
             base = SOLVER_SECONDS["offline-online"] * engine[0]  # measured on this mesh
+            per = base * scale
         else:
             base = SOLVER_SECONDS[study.model.solver]
-            scale *= (ref["dt_s"] / study.model.dt_s) * (ref["element_length_m"] / h)
-        per = base * scale
+            per = base * scale * mesh
         source = (f"{base:.3g} s per run of the 20-span benchmark with the "
                   f"{study.model.solver} solver on {h:g} m elements and a "
                   f"{study.model.dt_s * 1e3:g} ms step, scaled to {n_spans} spans and "
@@ -108,9 +109,6 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
     weights = {}
     if study.is_catenary and not measure and study.model.solver == "batched":
         # its nominal run and spectra are the exact solver's on the same mesh and step
-        exact = (SOLVER_SECONDS["offline-online"] * (n_spans / ref["n_spans"]) ** 1.5
-                 * (ref["speed_kmh"] / speed) * (ref["dt_s"] / study.model.dt_s)
-                 * (ref["element_length_m"] / h))
         weights.update({part: exact / per for part in ("nominal", "spectra")})
     predicted: dict[str, int] = {}
     mf = study.analysis.multifidelity
@@ -135,11 +133,15 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
     upper = study.analysis.method == "sequential" or (
         mf is not None and not sobol and not predicted
         and any(m["trials"] is None for m in mf["models"].values()))
-    slowdown = WORKER_SLOWDOWN if study.is_catenary and min(workers, len(points) * runs) > 1 \
-        else 1.0
+    slowdown = WORKER_SLOWDOWN if study.is_catenary and min(workers, runs) > 1 else 1.0
     return CostEstimate(runs=runs, runs_by_part=runs_by_part, seconds_per_run=per,
                         per_run_source=source, workers=workers, upper_bound=upper,
                         weights=weights, slowdown=slowdown, predicted=predicted)
+
+
+def _engine(element_ratio: float, dt_ratio: float) -> tuple[float, float] | None:
+    """The entry of :data:`REFERENCE_ENGINES` for these multiples of the study's mesh and step."""
+    return REFERENCE_ENGINES.get((round(element_ratio, 6), round(dt_ratio, 6)))
 
 
 def _reference(study: Study, name: str) -> tuple[float, float] | None:
@@ -148,9 +150,8 @@ def _reference(study: Study, name: str) -> tuple[float, float] | None:
     if spec["kind"] != "batched":
         return None
     h = study.catenary_at(study.points[0]).element_length
-    key = (round((spec.get("element_length_m") or h) / h, 6),
-           round((spec.get("dt_s") or study.model.dt_s) / study.model.dt_s, 6))
-    return REFERENCE_ENGINES.get(key)
+    return _engine((spec.get("element_length_m") or h) / h,
+                   (spec.get("dt_s") or study.model.dt_s) / study.model.dt_s)
 
 
 def predicted_allocation(study: Study) -> dict[str, int] | None:

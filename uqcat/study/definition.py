@@ -59,7 +59,13 @@ DEFAULT_CATENARY_OUTPUTS = ("nu", "t_cl_percent", "dz_max_mm", "f_max_n", "ss_ma
 #: low-fidelity engine, by its cost against the exact solver measured side by side
 #: (``uqcat.study.cost.REFERENCE_ENGINES``, docs/fast.md).
 #: ``uqcat check --measure`` times one run instead.
-SOLVER_SECONDS = {"offline-online": 21.7, "direct": 240.0, "batched": 21.7 * 0.337}
+#: Cost of a batched-engine trial against an exact one, everything included: 7.14 s against
+#: 21.2 s wall on 100 trials of scenario (d) on the 20-span benchmark, the whole catenary
+#: computed, side by side in one run of ``benchmarks/lowfi_vs_exact.py`` (docs/fast.md; the
+#: exact solver with ``K_eff``'s factor read by blocks)
+BATCHED_COST_RATIO = 0.337
+SOLVER_SECONDS = {"offline-online": 21.7, "direct": 240.0,
+                  "batched": 21.7 * BATCHED_COST_RATIO}
 SOLVER_REFERENCE = {"n_spans": 20, "speed_kmh": 300.0, "dt_s": 1e-3, "element_length_m": 0.6}
 
 
