@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from uqcat.cli import main
@@ -371,3 +372,30 @@ def test_check_predicts_the_allocation_of_the_reference_batched_engines(tmp_path
     other = load_study(write(tmp_path, text.replace("1.2", "0.9"), "o.toml"))
     assert predicted_allocation(other) is None
     assert estimate_cost(other).upper_bound
+
+
+def test_the_estimate_follows_the_machine(tmp_path, monkeypatch):
+    """A catenary run's cost is scaled by the probe's time here against the reference's."""
+    from uqcat.study import cost as cost_module
+
+    study = load_study(write(tmp_path, GOOD_CATENARY))
+    here = cost_module.machine_factor()
+    assert here > 0 and np.isfinite(here)
+    monkeypatch.setattr(cost_module, "machine_factor", lambda: 2.0)
+    slow = estimate_cost(study, workers=1)
+    monkeypatch.setattr(cost_module, "machine_factor", lambda: 0.5)
+    fast = estimate_cost(study, workers=1)
+    assert slow.seconds == pytest.approx(4.0 * fast.seconds)
+    assert (slow.machine, fast.machine) == (2.0, 0.5)
+    assert "by 2.00 for this machine" in slow.per_run_source
+    # an analytic model is timed, not scaled
+    ish = load_study(write(tmp_path, GOOD_ANALYTIC, "a.toml"))
+    assert estimate_cost(ish).machine == 1.0
+
+
+def test_the_probe_times_a_banded_solve():
+    from uqcat.study.cost import probe_seconds
+
+    t = probe_seconds(repeats=2, solves=5)
+    # a sweep of 23,046 rows of 23 products each: between 10 us and 0.1 s on any machine
+    assert 1e-5 < t < 0.1

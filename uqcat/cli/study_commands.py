@@ -66,6 +66,7 @@ def _check(args: argparse.Namespace) -> int:
                           "per_run_source": cost.per_run_source, "workers": cost.workers,
                           "estimated_s": cost.seconds, "upper_bound": cost.upper_bound,
                           "weights": cost.weights, "slowdown": cost.slowdown,
+                          "machine_factor": cost.machine,
                           "predicted_at_most": cost.predicted}))
         return EXIT_OK
     print(f"# {study.path}: valid")

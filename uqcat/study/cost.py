@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -15,8 +16,9 @@ from .definition import (
     runs_per_point,
 )
 
-__all__ = ["BATCHED_COST_RATIO", "REFERENCE_ENGINES", "WORKER_SLOWDOWN", "CostEstimate",
-           "estimate_cost", "low_cost_ratio", "predicted_allocation", "runs_per_point"]
+__all__ = ["BATCHED_COST_RATIO", "PROBE_REFERENCE_S", "REFERENCE_ENGINES", "WORKER_SLOWDOWN",
+           "CostEstimate", "estimate_cost", "low_cost_ratio", "machine_factor",
+           "predicted_allocation", "runs_per_point"]
 
 #: The batched engines measured side by side with the exact solver on the same 100 installed
 #: catenaries of scenario (d) (``benchmarks/lowfi_vs_exact.py``, docs/fast.md), keyed by the
@@ -24,12 +26,64 @@ __all__ = ["BATCHED_COST_RATIO", "REFERENCE_ENGINES", "WORKER_SLOWDOWN", "CostEs
 #: against an exact one (wall, everything included) and the correlation of nu with the exact
 #: solver's. ``uqcat check`` predicts an allocation from them; the run's pilot decides it.
 REFERENCE_ENGINES = {(1.0, 1.0): (BATCHED_COST_RATIO, 0.99906),
-                     (2.0, 2.0): (0.092, 0.98859)}
+                     (2.0, 2.0): (0.106, 0.98859)}
 
 #: Time of a catenary trial on each of several workers against one worker alone: two workers
-#: on the 2-core machine each ran 1.19 times slower (the memory bandwidth they share;
+#: on the 2-core machine of :data:`PROBE_REFERENCE_S` each ran 1.02 times slower
+#: (``benchmarks/study_throughput.py``, docs/runs/study_throughput.txt; 1.19 on the
+#: project's earlier machine, where the memory bandwidth the two share was the limit)
+WORKER_SLOWDOWN = 1.02
+
+#: :func:`probe_seconds` on the machine and in the hour where :data:`SOLVER_SECONDS` was
+#: measured [s]: one banded back-substitution of the benchmark's size (measured beside
 #: ``benchmarks/study_throughput.py``, docs/runs/study_throughput.txt)
-WORKER_SLOWDOWN = 1.19
+PROBE_REFERENCE_S = 0.363e-3
+
+
+def probe_seconds(repeats: int = 3, solves: int = 100) -> float:
+    """Time of one banded back-substitution of the 20-span benchmark's size [s].
+
+    The exact solver's Online loop is a sequence of such sweeps over a band factor (half
+    bandwidth 23, 23,046 rows, six rows to an ANCF node: :class:`uqcat.dynamics.kernels.
+    BlockFactor`); the best of ``repeats`` batches of ``solves`` solves with its kernels, on
+    a fixed diagonally dominant matrix of that pattern, measures how fast this machine runs
+    them now (about 0.4 s in all, the set-up included).
+    """
+    import scipy.sparse as sp
+
+    from ..dynamics.banded import BandedCholesky
+    from ..dynamics.kernels import BLOCK, BlockFactor, block_solve
+
+    nodes, reach = 3841, 3  # nodes coupled to 3 neighbours: half bandwidth 23
+    rng = np.random.default_rng(0)
+    n = nodes * BLOCK
+    A = sp.csr_matrix((n, n))
+    for d in range(reach + 1):
+        pattern = sp.kron(sp.eye(nodes, nodes, d), np.ones((BLOCK, BLOCK))).tocoo()
+        A = A + sp.csr_matrix((rng.standard_normal(pattern.nnz), (pattern.row, pattern.col)),
+                              shape=(n, n))
+    A = A + A.T
+    A = A + sp.identity(n) * (float(abs(A).sum(axis=1).max()) + 1.0)
+    factor = BlockFactor.from_band(BandedCholesky(A.tocsr()).ab)
+    b = np.ones(n)
+    block_solve(factor, b)  # compiled (cached) and warm
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(solves):
+            block_solve(factor, b)
+        best = min(best, (time.perf_counter() - t0) / solves)
+    return float(best)
+
+
+@functools.cache
+def machine_factor() -> float:
+    """Time of a catenary trial on the machine at hand against the reference machine's.
+
+    :func:`probe_seconds` over :data:`PROBE_REFERENCE_S`, measured once per process: above 1
+    a slower machine (or a busier hour) than the one :data:`SOLVER_SECONDS` were measured on.
+    """
+    return probe_seconds() / PROBE_REFERENCE_S
 
 
 @dataclass
@@ -42,6 +96,9 @@ class CostEstimate:
     per_run_source: str
     workers: int
     upper_bound: bool = False
+    #: this machine's time for a catenary run against the reference machine's
+    #: (:func:`machine_factor`; 1 where the cost was measured or the model is analytic)
+    machine: float = 1.0
     #: cost of a run of a part relative to ``seconds_per_run`` (1 when absent)
     weights: dict[str, float] = field(default_factory=dict)
     #: time of a run on each of ``workers`` workers against one worker alone
@@ -63,7 +120,8 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
     The per-run cost is :data:`SOLVER_SECONDS` scaled by the model size
     (``(n_spans / 20)^1.5 * (300 km/h / speed) * (1 ms / dt) * (0.6 m / element length)``,
     the measured growth with the model length; a study on the batched engine on a mesh and
-    step of :data:`REFERENCE_ENGINES` by its measured cost) for
+    step of :data:`REFERENCE_ENGINES` by its measured cost) and by this machine's speed
+    against the one they were measured on (:func:`machine_factor`) for
     catenary studies, or measured with one run (``measure=True``; always for analytic models,
     which cost microseconds). Several workers each run a catenary trial
     :data:`WORKER_SLOWDOWN` times slower than one alone. The low-fidelity trials of a
@@ -72,6 +130,7 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
     upper bound (``max_ratio`` times the exact trials) otherwise.
     """
     per_point = runs_per_point(study)
+    machine = 1.0
     points = study.points
     runs_by_part = {k: v * len(points) for k, v in per_point.items()}
     runs = sum(runs_by_part.values())
@@ -91,10 +150,15 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
         else:
             base = SOLVER_SECONDS[study.model.solver]
             per = base * scale * mesh
+        machine = machine_factor()
+        per, exact = per * machine, exact * machine
         source = (f"{base:.3g} s per run of the 20-span benchmark with the "
                   f"{study.model.solver} solver on {h:g} m elements and a "
-                  f"{study.model.dt_s * 1e3:g} ms step, scaled to {n_spans} spans and "
-                  f"{speed:g} km/h")
+                  f"{study.model.dt_s * 1e3:g} ms step where it was measured, scaled to "
+                  f"{n_spans} spans and {speed:g} km/h and by {machine:.2f} for this machine "
+                  f"(a banded solve of the benchmark's size takes "
+                  f"{machine * PROBE_REFERENCE_S * 1e3:.3g} ms here, "
+                  f"{PROBE_REFERENCE_S * 1e3:.3g} ms there)")
     else:
         model = study.build_model(points[0])
         from ..uq.sampling import design
@@ -136,7 +200,8 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
     slowdown = WORKER_SLOWDOWN if study.is_catenary and min(workers, runs) > 1 else 1.0
     return CostEstimate(runs=runs, runs_by_part=runs_by_part, seconds_per_run=per,
                         per_run_source=source, workers=workers, upper_bound=upper,
-                        weights=weights, slowdown=slowdown, predicted=predicted)
+                        weights=weights, slowdown=slowdown, predicted=predicted,
+                        machine=machine)
 
 
 def _engine(element_ratio: float, dt_ratio: float) -> tuple[float, float] | None:

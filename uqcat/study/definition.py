@@ -51,21 +51,23 @@ DEFAULT_CATENARY_OUTPUTS = ("nu", "t_cl_percent", "dz_max_mm", "f_max_n", "ss_ma
 
 #: Wall time of one trial [s] on one core of the 20-span benchmark at 300 km/h, dt = 1 ms,
 #: 0.6 m elements (the run stops one span after the measurement window, 10,560 steps), on
-#: the project's 2-core machine: offline-online 21.7 s an installed trial of scenario (d)
-#: with one worker, ``benchmarks/study_throughput.py`` (the factor of ``K_eff`` read by
-#: blocks; 39.5 s before, in a slow period of the machine, whose speed varies by a third
-#: between minutes); direct 85 s from ``benchmarks/simulate.py`` in a fast period, scaled
-#: by the factor 2.8 between that period and the slow one; batched, the batched
-#: low-fidelity engine, by its cost against the exact solver measured side by side
+#: the machine of :data:`uqcat.study.cost.PROBE_REFERENCE_S` (``uqcat check`` scales them by
+#: the speed of the machine at hand, :func:`uqcat.study.cost.machine_factor`):
+#: offline-online 6.85 s an installed trial of scenario (d) with one worker,
+#: ``benchmarks/study_throughput.py`` (docs/runs/study_throughput.txt; 21.7 s on the
+#: project's earlier 2-core machine, 3.2 times slower); direct 85 s from
+#: ``benchmarks/simulate.py`` on that earlier machine in a fast period, scaled by the factor
+#: 2.8 between that period and a slow one and by the 3.2 between the machines; batched, the
+#: batched low-fidelity engine, by its cost against the exact solver measured side by side
 #: (``uqcat.study.cost.REFERENCE_ENGINES``, docs/fast.md).
 #: ``uqcat check --measure`` times one run instead.
-#: Cost of a batched-engine trial against an exact one, everything included: 7.14 s against
-#: 21.2 s wall on 100 trials of scenario (d) on the 20-span benchmark, the whole catenary
-#: computed, side by side in one run of ``benchmarks/lowfi_vs_exact.py`` (docs/fast.md; the
-#: exact solver with ``K_eff``'s factor read by blocks)
-BATCHED_COST_RATIO = 0.337
-SOLVER_SECONDS = {"offline-online": 21.7, "direct": 240.0,
-                  "batched": 21.7 * BATCHED_COST_RATIO}
+#: Cost of a batched-engine trial against an exact one, everything included: 2.58 s against
+#: 6.80 s wall on 100 trials of scenario (d) on the 20-span benchmark, the whole catenary
+#: computed, side by side in one run of ``benchmarks/lowfi_vs_exact.py`` (docs/fast.md;
+#: 0.337 on the earlier machine)
+BATCHED_COST_RATIO = 0.379
+SOLVER_SECONDS = {"offline-online": 6.85, "direct": 240.0 / 3.2,
+                  "batched": 6.85 * BATCHED_COST_RATIO}
 SOLVER_REFERENCE = {"n_spans": 20, "speed_kmh": 300.0, "dt_s": 1e-3, "element_length_m": 0.6}
 
 
