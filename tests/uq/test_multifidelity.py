@@ -192,6 +192,36 @@ def test_the_jackknife_is_honest_where_the_plug_in_error_is_not():
     assert np.mean(hits["analytic"]) < np.mean(hits["jackknife"])  # measured 0.87 against 0.955
 
 
+def test_the_worth_compares_like_with_like():
+    """With the jackknife, the exact trials' own error is the delete-one jackknife of their
+    statistic, which measures the spread of a sample std of 30 where the plug-in formula
+    falls short (so a worth from plug-in over jackknife errors was too small)."""
+    rng = np.random.default_rng(23)
+    y = rng.standard_normal(30)
+    ys = [y, np.concatenate([y + 0.1 * rng.standard_normal(30), rng.standard_normal(300)])]
+    r = mf_estimate(ys, statistic="std")
+    theta = np.array([np.std(np.delete(y, i), ddof=1) for i in range(30)])
+    jack = math.sqrt(29 / 30 * np.sum((theta - theta.mean()) ** 2))
+    assert r.hi_only_std_error == pytest.approx(jack, rel=1e-12)
+    assert r.equivalent_hi_trials == pytest.approx(30 * (jack / r.std_error) ** 2, rel=1e-12)
+    # the variance of the std of 30 standard normal draws, 1 - c4(30)^2
+    n = 30
+    c4 = math.sqrt(2 / (n - 1)) * math.exp(math.lgamma(n / 2) - math.lgamma((n - 1) / 2))
+    truth = 1.0 - c4**2
+    se2 = {"jackknife": [], "analytic": []}
+    for _ in range(400):
+        y = rng.standard_normal(n)
+        ys = [y, np.concatenate([y + 0.3 * rng.standard_normal(n), rng.standard_normal(60)])]
+        for error in se2:
+            se2[error].append(mf_estimate(ys, statistic="std", error=error).hi_only_std_error**2)
+    # measured: 1.04 and 0.82 of the truth
+    assert abs(np.mean(se2["jackknife"]) / truth - 1.0) < 0.1
+    assert np.mean(se2["analytic"]) / truth < 0.9
+    # for a mean the two are the same
+    m = {e: mf_estimate(ys, error=e).hi_only_std_error for e in se2}
+    assert m["jackknife"] == pytest.approx(m["analytic"], rel=1e-12)
+
+
 def test_probability_and_quantiles():
     rng = np.random.default_rng(23)
     n = (100, 640, 10_000)

@@ -180,7 +180,9 @@ class MultifidelityResult(ResultMixin):
         a probability whose exact trials are all 0 or all 1).
     level : float
     hi_only, hi_only_std_error : float
-        The statistic from the ``n[0]`` high-fidelity outputs alone, and its standard error.
+        The statistic from the ``n[0]`` high-fidelity outputs alone, and its standard error
+        by the same ``method`` (the delete-one jackknife of those outputs, or the plug-in
+        formula).
     weights : tuple of float
         ``alpha_k`` of every low-fidelity model (0 for a model not used).
     n : tuple of int
@@ -358,7 +360,16 @@ def mf_estimate(
             e = _linear_core(reduced, estimator, kind)[0]
             return math.sqrt(max(e, 0.0)) if statistic == "std" else e
 
+        def fn_hi(reduced: list[np.ndarray]) -> float:
+            y = reduced[0]
+            e = float(y.mean()) if kind == "mean" else float(np.var(y, ddof=1))
+            return math.sqrt(max(e, 0.0)) if statistic == "std" else e
+
         se = _jackknife(arrays, fn)
+        # the exact trials' own error by the same jackknife, so that the worth compares like
+        # with like (the plug-in error of a standard deviation from 30 trials is about 20 %
+        # short of its spread, docs/uq.md; for a mean the two are the same)
+        se_hi = _jackknife(arrays[:1], fn_hi)
     half = _t(level, n0 - 1) * se
     low, high = est - half, est + half
     if statistic == "probability":

@@ -1,0 +1,91 @@
+"""How well a multifidelity run's reported worth measures its real worth, at its sample sizes.
+
+A run reports, per statistic, ``equivalent_hi_trials = n_0 (se_exact / se_MF)^2``: the exact
+trials whose plain estimate would be as precise, from two *estimated* standard errors. This
+script draws many runs from a population and compares, for the mean and the standard deviation
+of nu, the real worth (the spread of the exact-only estimate over that of the multifidelity
+estimate across the draws, per exact trial of cost) with what the runs report: the median of
+their ``equivalent_hi_trials`` per exact trial of cost, with the exact trials' own error from
+the plug-in formula or from the same jackknife as the multifidelity estimate's.
+
+The population: the 100 installed catenaries of scenario (d) that ``benchmarks/lowfi_vs_exact.py``
+ran on the exact solver and on both batched engines (``docs/runs/lowfi_vs_exact-pairs.npz``,
+``-pairs-coarse.npz``), resampled with replacement, or a Gaussian with their correlations
+(``--gauss``). Costs are those of the engines against an exact trial.
+
+Usage::
+
+    python benchmarks/mf_worth.py [--n 30 69 750] [--draws 400] [--gauss]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+import numpy as np
+
+from uqcat.uq.multifidelity import mf_estimate
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def plug_in_std_error(y: np.ndarray) -> float:
+    """The plug-in standard error of a sample standard deviation (fourth moment)."""
+    n = y.size
+    d = y - y.mean()
+    s2 = float(np.var(y, ddof=1))
+    v = (np.mean(d**4) - s2**2) / n + 2 * s2**2 / (n * (n - 1))
+    return math.sqrt(max(v, 0.0)) / (2 * math.sqrt(s2))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, nargs=3, default=[30, 69, 750],
+                    help="trials of the exact solver and of the two batched engines")
+    ap.add_argument("--draws", type=int, default=400)
+    ap.add_argument("--costs", type=float, nargs=2, default=[0.379, 0.106])
+    ap.add_argument("--gauss", action="store_true")
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args()
+    fine = np.load(ROOT / "docs/runs/lowfi_vs_exact-pairs.npz")
+    coarse = np.load(ROOT / "docs/runs/lowfi_vs_exact-pairs-coarse.npz")
+    j = list(fine["names"]).index("nu")
+    P = np.column_stack([fine["exact"][:, j], fine["batched"][:, j], coarse["batched"][:, j]])
+    P = P[np.isfinite(P).all(axis=1)]
+    n0, n1, n2 = args.n
+    cost = n0 + args.costs[0] * n1 + args.costs[1] * n2
+    rng = np.random.default_rng(args.seed)
+    L = np.linalg.cholesky(np.corrcoef(P.T))
+    print(f"population: {'Gaussian with the correlations of' if args.gauss else 'resampled'} "
+          f"{len(P)} triples of nu (correlations {np.corrcoef(P.T)[0, 1]:.5f}, "
+          f"{np.corrcoef(P.T)[0, 2]:.5f}); trials {n0}, {n1}, {n2}; cost {cost:.1f} exact "
+          f"trials; {args.draws} draws")
+    for stat in ("mean", "std"):
+        est, hi, se, se_hi, se_plug = [], [], [], [], []
+        for _ in range(args.draws):
+            if args.gauss:
+                Z = rng.standard_normal((n2, 3)) @ L.T
+            else:
+                Z = P[rng.integers(0, len(P), n2)]
+            ys = [Z[:n0, 0], Z[:n1, 1], Z[:n2, 2]]
+            r = mf_estimate(ys, statistic=stat)
+            est.append(r.estimate)
+            hi.append(r.hi_only)
+            se.append(r.std_error)
+            se_hi.append(r.hi_only_std_error)
+            se_plug.append(plug_in_std_error(ys[0]) if stat == "std"
+                           else float(np.std(ys[0], ddof=1) / math.sqrt(n0)))
+        est, hi, se, se_hi, se_plug = map(np.array, (est, hi, se, se_hi, se_plug))
+        real = n0 * (hi.std(ddof=1) / est.std(ddof=1)) ** 2 / cost
+        print(f"{stat}: real worth {real:.2f} exact trials per exact trial of cost; reported "
+              f"(median) {np.median(n0 * (se_hi / se) ** 2) / cost:.2f}, with the plug-in error "
+              f"of the exact trials {np.median(n0 * (se_plug / se) ** 2) / cost:.2f}")
+        print(f"  spread of the estimates: multifidelity {est.std(ddof=1):.3e}, exact trials "
+              f"alone {hi.std(ddof=1):.3e}; mean standard errors: multifidelity {se.mean():.3e}, "
+              f"exact trials' jackknife {se_hi.mean():.3e}, plug-in {se_plug.mean():.3e}")
+
+
+if __name__ == "__main__":
+    main()
