@@ -228,3 +228,16 @@ def test_a_batched_model_gets_its_batch_whatever_the_workers():
     assert one.n_chunks == two.n_chunks == 8  # 7 batches of 8 and one of 4
     assert np.array_equal(one.Y, two.Y)
     assert np.array_equal(one.Y[:, 1], np.r_[np.full(56, 8.0), np.full(4, 4.0)])
+
+
+def test_loky_workers_outlive_a_long_chunk_of_the_other():
+    """An idle loky worker is kept for LOKY_IDLE_TIMEOUT_S, not loky's 300 s: a worker that
+    waited for the other's long chunk was ended, restarted and reported as a memory leak."""
+    from joblib.externals.loky import reusable_executor
+
+    from uqcat.uq.runner import LOKY_IDLE_TIMEOUT_S
+
+    model = Ishigami()
+    run_trials(model, design(model.distribution, 8, rng=1), workers=2)
+    assert LOKY_IDLE_TIMEOUT_S >= 1800
+    assert reusable_executor._executor._timeout == LOKY_IDLE_TIMEOUT_S

@@ -50,6 +50,10 @@ __all__ = [
 ]
 
 BACKENDS = ("loky", "dask", "ray", "sequential")
+#: How long an idle loky worker lives [s]. loky's 300 s ended a worker that waited while the
+#: other finished a long chunk (a batch of 64 batched-engine trials takes 3 to 8 minutes),
+#: and the next chunk started a new one, rebuilt its model and warned of a memory leak.
+LOKY_IDLE_TIMEOUT_S = 1800.0
 NONFINITE = "non-finite output"
 
 
@@ -361,7 +365,8 @@ def _execute(fn: Callable[..., Any], tasks: Sequence[Any], workers: int, backend
     tasks = [(fn, parent, *t) for t in tasks]
     fn = _watched
     if backend == "loky":
-        yield from _joblib_iter(fn, tasks, workers, backend="loky")
+        yield from _joblib_iter(fn, tasks, workers, backend="loky",
+                                idle_worker_timeout=LOKY_IDLE_TIMEOUT_S)
     elif backend == "dask":
         yield from _dask_iter(fn, tasks, workers, scheduler)
     else:
