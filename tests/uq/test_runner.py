@@ -241,3 +241,33 @@ def test_loky_workers_outlive_a_long_chunk_of_the_other():
     run_trials(model, design(model.distribution, 8, rng=1), workers=2)
     assert LOKY_IDLE_TIMEOUT_S >= 1800
     assert reusable_executor._executor._timeout == LOKY_IDLE_TIMEOUT_S
+
+
+class _GrowingModel:
+    """Returns its worker's process id; from its second call on, the worker caches 400 MB
+    more (:func:`uqcat.worker_cache`), as a worker that goes on to a second model does."""
+
+    input_names = ("x",)
+    output_names = ("pid",)
+
+    def __call__(self, X):
+        import os
+        import time
+
+        from uqcat.worker_cache import worker_cache
+
+        calls = worker_cache("growing-model-calls", lambda: [0])
+        calls[0] += 1
+        if calls[0] >= 2:
+            worker_cache("growing-model-second", lambda: np.ones(50_000_000))
+        time.sleep(0.3)  # loky looks at a worker's memory at most once a second
+        return np.full((len(X), 1), float(os.getpid()))
+
+
+def test_a_worker_that_caches_more_models_is_not_ended_as_leaking():
+    """loky ends a worker that grew by 300 MB since its first task; the runner allows
+    LOKY_MEMORY_GROWTH_BYTES, so the same two workers run every chunk."""
+    X = np.zeros((40, 1))
+    res = run_trials(_GrowingModel(), X, workers=2, chunk_size=1)
+    assert res.n_ok == 40
+    assert len(set(res.Y[:, 0])) <= 2

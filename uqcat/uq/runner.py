@@ -50,10 +50,16 @@ __all__ = [
 ]
 
 BACKENDS = ("loky", "dask", "ray", "sequential")
-#: How long an idle loky worker lives [s]. loky's 300 s ended a worker that waited while the
-#: other finished a long chunk (a batch of 64 batched-engine trials takes 3 to 8 minutes),
-#: and the next chunk started a new one, rebuilt its model and warned of a memory leak.
+#: How long an idle loky worker lives [s]: loky's 300 s is shorter than a worker may wait
+#: while the other finishes a long chunk (a batch of 64 batched-engine trials takes 3 to 8
+#: minutes by the machine); a worker ended then is started again and rebuilds its models.
 LOKY_IDLE_TIMEOUT_S = 1800.0
+#: Memory a loky worker may gain after its first chunk before loky ends it as leaking
+#: [bytes]. loky's 300 MB is less than what a worker caches for one more model of a study
+#: (a batched engine's unit responses and a batch's state): in a multifidelity study each
+#: worker was ended, restarted and reported ("a too short worker timeout or a memory leak")
+#: when it went on from one model to the next.
+LOKY_MEMORY_GROWTH_BYTES = 4_000_000_000
 NONFINITE = "non-finite output"
 
 
@@ -227,8 +233,25 @@ def _watch_parent(parent: int | None, period_s: float = 0.5) -> None:
     threading.Thread(target=watch, name="uqcat-watch-parent", daemon=True).start()
 
 
+def _allow_worker_caches() -> None:
+    """Raise loky's memory-leak limit in this worker to :data:`LOKY_MEMORY_GROWTH_BYTES`.
+
+    loky checks, after each task, how much a worker has grown since its first one and ends
+    it past a module constant; the models a worker caches (:func:`uqcat.worker_cache`) are
+    not a leak. Nothing happens where loky is absent or has no such constant.
+    """
+    try:
+        from joblib.externals.loky import process_executor
+    except ImportError:  # pragma: no cover - joblib without loky
+        return
+    if isinstance(getattr(process_executor, "_MAX_MEMORY_LEAK_SIZE", None), int):
+        process_executor._MAX_MEMORY_LEAK_SIZE = max(
+            process_executor._MAX_MEMORY_LEAK_SIZE, LOKY_MEMORY_GROWTH_BYTES)
+
+
 def _watched(fn: Callable[..., Any], parent: int | None, *args: Any) -> Any:
     _watch_parent(parent)
+    _allow_worker_caches()
     return fn(*args)
 
 
