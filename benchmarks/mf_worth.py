@@ -21,7 +21,6 @@ Usage::
 from __future__ import annotations
 
 import argparse
-import math
 from pathlib import Path
 
 import numpy as np
@@ -29,15 +28,6 @@ import numpy as np
 from uqcat.uq.multifidelity import mf_estimate
 
 ROOT = Path(__file__).resolve().parents[1]
-
-
-def plug_in_std_error(y: np.ndarray) -> float:
-    """The plug-in standard error of a sample standard deviation (fourth moment)."""
-    n = y.size
-    d = y - y.mean()
-    s2 = float(np.var(y, ddof=1))
-    v = (np.mean(d**4) - s2**2) / n + 2 * s2**2 / (n * (n - 1))
-    return math.sqrt(max(v, 0.0)) / (2 * math.sqrt(s2))
 
 
 def main() -> None:
@@ -75,8 +65,7 @@ def main() -> None:
             hi.append(r.hi_only)
             se.append(r.std_error)
             se_hi.append(r.hi_only_std_error)
-            se_plug.append(plug_in_std_error(ys[0]) if stat == "std"
-                           else float(np.std(ys[0], ddof=1) / math.sqrt(n0)))
+            se_plug.append(mf_estimate(ys, statistic=stat, error="analytic").hi_only_std_error)
         est, hi, se, se_hi, se_plug = map(np.array, (est, hi, se, se_hi, se_plug))
         real = n0 * (hi.std(ddof=1) / est.std(ddof=1)) ** 2 / cost
         print(f"{stat}: real worth {real:.2f} exact trials per exact trial of cost; reported "

@@ -234,6 +234,11 @@ def _t(level: float, dof: int) -> float:
     return float(stats.t.ppf(0.5 + level / 2.0, max(dof, 1)))
 
 
+def _plain(a: np.ndarray, kind: str) -> float:
+    """The plain estimate of one model's outputs: mean (``kind`` "mean") or unbiased variance."""
+    return float(a.mean()) if kind == "mean" else float(np.var(a, ddof=1))
+
+
 def _linear_core(arrays: list[np.ndarray], estimator: str, kind: str
                  ) -> tuple[float, float, float, np.ndarray]:
     """Estimate, its analytic variance, ``V_0(n_0)`` and the weights.
@@ -248,17 +253,15 @@ def _linear_core(arrays: list[np.ndarray], estimator: str, kind: str
     used = [k for k in range(1, n.size) if n[k] > n[par[k]] and A[k, k] > 0]
     v0, c, C = _system(A, B, n.astype(float), par, used)
 
-    def stat(a: np.ndarray) -> float:
-        return float(a.mean()) if kind == "mean" else float(np.var(a, ddof=1))
-
     weights = np.zeros(n.size - 1)
     var = v0
     if used and v0 > 0:
         alpha = -_solve(C, c)
         var = max(v0 + float(c @ alpha), 0.0)
         weights[np.array(used) - 1] = alpha
-    est = stat(arrays[0]) + sum(
-        weights[k - 1] * (stat(arrays[k]) - stat(arrays[k][:n[par[k]]])) for k in used)
+    est = _plain(arrays[0], kind) + sum(
+        weights[k - 1] * (_plain(arrays[k], kind) - _plain(arrays[k][:n[par[k]]], kind))
+        for k in used)
     return float(est), float(var), float(v0), weights
 
 
@@ -335,7 +338,7 @@ def mf_estimate(
     n0 = int(n[0])
     kind = "variance" if statistic in ("variance", "std") else "mean"
     est, var, v0, weights = _linear_core(arrays, estimator, kind)
-    hi_only = float(arrays[0].mean()) if kind == "mean" else float(np.var(arrays[0], ddof=1))
+    hi_only = _plain(arrays[0], kind)
     se, se_hi = math.sqrt(var), math.sqrt(max(v0, 0.0))
     rho = _rho(arrays, n0)
     if statistic == "probability":
@@ -361,15 +364,15 @@ def mf_estimate(
             return math.sqrt(max(e, 0.0)) if statistic == "std" else e
 
         def fn_hi(reduced: list[np.ndarray]) -> float:
-            y = reduced[0]
-            e = float(y.mean()) if kind == "mean" else float(np.var(y, ddof=1))
+            e = _plain(reduced[0], kind)
             return math.sqrt(max(e, 0.0)) if statistic == "std" else e
 
         se = _jackknife(arrays, fn)
-        # the exact trials' own error by the same jackknife, so that the worth compares like
-        # with like (the plug-in error of a standard deviation from 30 trials is about 20 %
-        # short of its spread, docs/uq.md; for a mean the two are the same)
-        se_hi = _jackknife(arrays[:1], fn_hi)
+        if kind == "variance":
+            # the exact trials' own error by the same jackknife, so that the worth compares
+            # like with like (the plug-in error of a standard deviation from 30 trials is
+            # about 20 % short of its spread, docs/uq.md; for a mean it is the jackknife's)
+            se_hi = _jackknife(arrays[:1], fn_hi)
     half = _t(level, n0 - 1) * se
     low, high = est - half, est + half
     if statistic == "probability":

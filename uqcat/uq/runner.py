@@ -21,6 +21,7 @@ the run and results are placed by trial index.
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
 import time
@@ -233,12 +234,14 @@ def _watch_parent(parent: int | None, period_s: float = 0.5) -> None:
     threading.Thread(target=watch, name="uqcat-watch-parent", daemon=True).start()
 
 
+@functools.cache
 def _allow_worker_caches() -> None:
     """Raise loky's memory-leak limit in this worker to :data:`LOKY_MEMORY_GROWTH_BYTES`.
 
     loky checks, after each task, how much a worker has grown since its first one and ends
     it past a module constant; the models a worker caches (:func:`uqcat.worker_cache`) are
-    not a leak. Nothing happens where loky is absent or has no such constant.
+    not a leak. Nothing happens where loky is absent or has no such constant. Once per
+    process.
     """
     try:
         from joblib.externals.loky import process_executor
