@@ -351,13 +351,14 @@ def _small_solve(A: np.ndarray, b: np.ndarray, n: int) -> None:  # pragma: no co
 
 
 @numba.njit(cache=True)
-def _active_set(yh: np.ndarray, G: np.ndarray, s: np.ndarray,  # pragma: no cover
-                ks: np.ndarray, sigma: np.ndarray, act: np.ndarray, f: np.ndarray, y: np.ndarray,
-                idx: np.ndarray, A: np.ndarray, rhs: np.ndarray, max_block: int,
-                max_iter: int) -> int:
+def _active_set(yh: np.ndarray, G: np.ndarray, GT: np.ndarray,  # pragma: no cover
+                s: np.ndarray, ks: np.ndarray, sigma: np.ndarray, act: np.ndarray,
+                f: np.ndarray, y: np.ndarray, idx: np.ndarray, A: np.ndarray, rhs: np.ndarray,
+                max_block: int, max_iter: int) -> int:
     """``f = kappa max(0, sigma (yh - s G f))`` exactly, as ``lcp.solve_active_set``.
 
-    ``yh`` (m,) the observations without the forces, ``G`` (m, m) their compliance,
+    ``yh`` (m,) the observations without the forces, ``G`` (m, m) their compliance and
+    ``GT`` its transpose (read by rows where the solve reads ``G``'s columns),
     ``s``, ``sigma`` (m,) the law of ``CoupledModel.law`` and ``ks = kappa sigma``; ``y``,
     ``idx``, ``A``, ``rhs`` are work arrays. ``act`` (bool, m) is the initial guess and
     returns the active set; ``f`` (m,) returns the forces [N]. Whole-set updates for the
@@ -376,8 +377,9 @@ def _active_set(yh: np.ndarray, G: np.ndarray, s: np.ndarray,  # pragma: no cove
         if na == 1:
             i = idx[0]
             f[i] = ks[i] * yh[i] / (1.0 + ks[i] * s[i] * G[i, i])
+            fi = f[i]
             for r in range(m):
-                y[r] = yh[r] - s[r] * (G[r, i] * f[i])
+                y[r] = yh[r] - s[r] * (GT[i, r] * fi)
         elif na > 1:
             for a in range(na):
                 ia = idx[a]
@@ -389,10 +391,14 @@ def _active_set(yh: np.ndarray, G: np.ndarray, s: np.ndarray,  # pragma: no cove
             for a in range(na):
                 f[idx[a]] = rhs[a]
             for r in range(m):
-                acc = 0.0
-                for a in range(na):
-                    acc += G[r, idx[a]] * rhs[a]
-                y[r] = yh[r] - s[r] * acc
+                y[r] = 0.0
+            for a in range(na):
+                ia = idx[a]
+                ra = rhs[a]
+                for r in range(m):
+                    y[r] += GT[ia, r] * ra
+            for r in range(m):
+                y[r] = yh[r] - s[r] * y[r]
         else:
             for r in range(m):
                 y[r] = yh[r]
@@ -420,10 +426,11 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
                   kd_t: np.ndarray, comp: np.ndarray, Rc: np.ndarray, slot: np.ndarray,
                   kh: float, act: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                   off: np.ndarray, vals: np.ndarray, wire_cols: np.ndarray, head_col: int,
-                  dropper_cols: np.ndarray, yh: np.ndarray, G: np.ndarray, s: np.ndarray,
-                  ks: np.ndarray, sigma: np.ndarray, ybuf: np.ndarray, idx: np.ndarray,
-                  A: np.ndarray, rhs: np.ndarray, coef: np.ndarray, fb: np.ndarray,
-                  dmask: np.ndarray) -> int:  # pragma: no cover
+                  dropper_cols: np.ndarray, yh: np.ndarray, G: np.ndarray, GT: np.ndarray,
+                  YH: np.ndarray, s: np.ndarray, ks: np.ndarray, sigma: np.ndarray,
+                  ybuf: np.ndarray, idx: np.ndarray, A: np.ndarray, rhs: np.ndarray,
+                  coef: np.ndarray, CF: np.ndarray, fb: np.ndarray, dmask: np.ndarray
+                  ) -> int:  # pragma: no cover
     """Observe, solve every trial's contact and slack problem, superpose the responses.
 
     ``Y`` (N, B) holds the history part ``K_eff^{-1} r_n`` [m] and returns the state of
@@ -432,17 +439,18 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
     vectors are the nominal ones; the gap ``gap`` (n_steps + 1, B) [m] and the tensions
     ``n0`` (n_d, B) [N] are each trial's, ``kd_t`` (n_d, B) is the dropper stiffness of the
     law [N/m] and ``kh`` the contact stiffness [N/m]. ``dmask`` (n_d,) marks the droppers
-    inside the computed window. ``G`` holds the dropper-dropper compliance in ``G[1:, 1:]``;
-    row and column 0 are filled here. ``f`` (m, B) returns the forces
-    ``[lambda, p_1 ... p_nd]`` [N] of step ``k``; ``act`` (B, m) carries each trial's active
-    set from step to step; the others are work arrays. Returns the active-set iterations
-    used, or -1.
+    inside the computed window. ``G`` and ``GT`` hold the dropper-dropper compliance and its
+    transpose in ``[1:, 1:]``; row and column 0 are filled here. ``f`` (m, B) returns the
+    forces ``[lambda, p_1 ... p_nd]`` [N] of step ``k``; ``act`` (B, m) carries each trial's
+    active set from step to step; the others are work arrays (``YH`` (m, B), ``coef`` (B,),
+    ``CF`` (5, B)). Returns the active-set iterations used, or -1.
     """
     B = Y.shape[1]
     nd = b_index.shape[0]
     m = 1 + nd
     # the step's compliance (shared by the batch; only the dropper scale differs)
     G[0, 0] = comp[k]
+    GT[0, 0] = comp[k]
     e = slot[k]
     for d in range(nd):
         acc = 0.0
@@ -450,31 +458,54 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
             acc += w[k, a] * Rc[e, a, d]
         G[0, 1 + d] = acc
         G[1 + d, 0] = acc
+        GT[0, 1 + d] = acc
+        GT[1 + d, 0] = acc
+    # every trial's observations without the forces, the trials innermost
+    for t in range(B):
+        YH[0, t] = Y[i_head, t] - gap[k, t]
+    for a in range(4):
+        wa = w[k, a]
+        r = widx[k, a]
+        for t in range(B):
+            YH[0, t] -= wa * Y[r, t]
+    for d in range(nd):
+        for t in range(B):
+            coef[t] = 0.0  # the dropper's elongation
+        for c in range(6):
+            bc = b_coef[d, c]
+            r = b_index[d, c]
+            for t in range(B):
+                coef[t] += bc * Y[r, t]
+        # a dropper outside the computed window keeps its tension (never slack here)
+        if dmask[d]:
+            for t in range(B):
+                YH[1 + d, t] = n0[d, t] - kd_t[d, t] * coef[t]
+        else:
+            for t in range(B):
+                YH[1 + d, t] = 1e30
+    s[0] = 1.0
+    ks[0] = kh
+    sigma[0] = 1.0
+    for d in range(nd):
+        ks[1 + d] = -1.0
+        sigma[1 + d] = -1.0
     n_it = 0
     for t in range(B):
-        acc = Y[i_head, t] - gap[k, t]
-        for a in range(4):
-            acc -= w[k, a] * Y[widx[k, a], t]
-        yh[0] = acc
-        s[0] = 1.0
-        ks[0] = kh
-        sigma[0] = 1.0
+        for i in range(m):
+            yh[i] = YH[i, t]
         for d in range(nd):
-            dl = 0.0
-            for c in range(6):
-                dl += b_coef[d, c] * Y[b_index[d, c], t]
-            # a dropper outside the computed window keeps its tension (never slack here)
-            yh[1 + d] = n0[d, t] - kd_t[d, t] * dl if dmask[d] else 1e30
             s[1 + d] = kd_t[d, t]
-            ks[1 + d] = -1.0
-            sigma[1 + d] = -1.0
-        it = _active_set(yh, G, s, ks, sigma, act[t], fb, ybuf, idx, A, rhs, 20, 500)
+        it = _active_set(yh, G, GT, s, ks, sigma, act[t], fb, ybuf, idx, A, rhs, 20, 500)
         if it < 0:
             return -1
         n_it += it
         for i in range(m):
             f[i, t] = fb[i]
-    # superposition: lambda (sum_a w_a K^-1 e_a - K^-1 e_head) + sum_j p_j K^-1 b_j
+    # superposition: lambda (sum_a w_a K^-1 e_a - K^-1 e_head) + sum_j p_j K^-1 b_j, the
+    # contact force's responses in one pass over their rows
+    na = 0
+    rlo = Y.shape[0]
+    rhi = 0
     for a in range(5):
         if a < 4:
             col = wire_cols[k, a]
@@ -486,17 +517,23 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
             wa = -1.0
         anyf = False
         for t in range(B):
-            coef[t] = f[0, t] * wa
-            if coef[t] != 0.0:
+            CF[na, t] = f[0, t] * wa
+            if CF[na, t] != 0.0:
                 anyf = True
         if not anyf:
             continue
-        r0 = lo[col]
-        o = off[col]
-        for r in range(r0, hi[col]):
-            v = vals[o + r - r0]
+        idx[na] = col
+        rlo = min(rlo, lo[col])
+        rhi = max(rhi, hi[col])
+        na += 1
+    for r in range(rlo, rhi):
+        for q in range(na):
+            col = idx[q]
+            if r < lo[col] or r >= hi[col]:
+                continue
+            v = vals[off[col] + r - lo[col]]
             for t in range(B):
-                Y[r, t] += coef[t] * v
+                Y[r, t] += CF[q, t] * v
     for d in range(nd):
         anyf = False
         for t in range(B):
@@ -546,32 +583,48 @@ def _correction_forces(Y: np.ndarray, U: np.ndarray, Z: np.ndarray,  # pragma: n
             r = b_index[d, c]
             for t in range(B):
                 g[r, t] = 0.0
+    uu = np.empty((3, B))  # u + beta v on an arm's rows
     for a in range(n_sa):
+        for j in range(3):
+            rj = arm_idx[a, j]
+            if rj < 0:
+                continue
+            for t in range(B):
+                vv = (Z[rj, t] - tie_mass * U[rj, t]) * inv_a2
+                uu[j, t] = Y[rj, t] + beta * (c2dt * (Y[rj, t] - U[rj, t]) - vv)
         for i in range(3):
             ri = arm_idx[a, i]
             if ri < 0:
                 continue
             for j in range(3):
-                rj = arm_idx[a, j]
-                if rj < 0:
+                if arm_idx[a, j] < 0:
                     continue
                 for t in range(B):
-                    vv = (Z[rj, t] - tie_mass * U[rj, t]) * inv_a2
-                    uu = Y[rj, t] + beta * (c2dt * (Y[rj, t] - U[rj, t]) - vv)
-                    g[ri, t] -= arm_dk[a, i, j, t] * uu
+                    g[ri, t] -= arm_dk[a, i, j, t] * uu[j, t]
+    acc = np.empty(B)  # b_j^T (u + beta v), then times the dropper's dk
     for d in range(nd):
+        anyk = False
         for t in range(B):
-            if dk[d, t] == 0.0:
-                continue
-            acc = 0.0
-            for c in range(6):
-                r = b_index[d, c]
+            if dk[d, t] != 0.0:
+                anyk = True
+        if not anyk:
+            continue
+        for t in range(B):
+            acc[t] = 0.0
+        for c in range(6):
+            r = b_index[d, c]
+            bc = b_coef[d, c]
+            for t in range(B):
                 vv = (Z[r, t] - tie_mass * U[r, t]) * inv_a2
-                uu = Y[r, t] + beta * (c2dt * (Y[r, t] - U[r, t]) - vv)
-                acc += b_coef[d, c] * uu
-            acc *= dk[d, t]
-            for c in range(6):
-                g[b_index[d, c], t] -= acc * b_coef[d, c]
+                acc[t] += bc * (Y[r, t] + beta * (c2dt * (Y[r, t] - U[r, t]) - vv))
+        for t in range(B):
+            acc[t] *= dk[d, t]
+        for c in range(6):
+            r = b_index[d, c]
+            bc = b_coef[d, c]
+            for t in range(B):
+                if dk[d, t] != 0.0:
+                    g[r, t] -= acc[t] * bc
 
 
 @numba.njit(cache=True)
@@ -1411,6 +1464,8 @@ class BatchedEngine:
         slack[:] = 0
         G = np.zeros((m, m))
         G[1:, 1:] = off.dropper_dropper
+        GT = np.ascontiguousarray(G.T)
+        YH, CF = np.zeros((m, B)), np.zeros((5, B))
         yh, s, ks, sig, ybuf, rhs, coef = (np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m),
                                            np.zeros(m), np.zeros(m), np.zeros(B))
         idx = np.zeros(m, dtype=np.int64)
@@ -1481,8 +1536,8 @@ class BatchedEngine:
             _backward(prows, preach, Y, n, N)
             it = _contact_step(k, Y, model.i_head, widx, w, gap, b_index, b_coef, n0, kd_law,
                                off.compliance, Rc, slot, kh, act, f, lo, hi, offs, vals,
-                               wire_cols, off.head_col, dcols, yh, G, s, ks, sig, ybuf, idx,
-                               A, rhs, coef, fb, dmask)
+                               wire_cols, off.head_col, dcols, yh, G, GT, YH, s, ks, sig, ybuf,
+                               idx, A, rhs, coef, CF, fb, dmask)
             if it < 0:
                 raise RuntimeError(f"step {k}: active set not found")
             n_it += it
