@@ -227,3 +227,19 @@ def test_a_coarse_and_a_batched_catenary_as_control_variates(catenary):
         "coarse": {"kind": "coarse", "trials": 14, "element_length_m": 1.2, "dt_s": 2e-3},
         "batched": {"kind": "batched", "trials": 14}}
     assert main(["check", str(study)]) == 0
+
+
+def test_a_pilot_within_one_batch_goes_out_in_two_chunks():
+    """A batched model's pilot is split so that two workers share it, by the pilot's size
+    alone (the outputs must not depend on the workers)."""
+    from types import SimpleNamespace
+
+    from uqcat.study.multifidelity import _pilot_chunk
+
+    batched = SimpleNamespace(preferred_chunk_size=64)
+    assert _pilot_chunk(batched, 64) == 32
+    assert _pilot_chunk(batched, 30) == 15
+    assert _pilot_chunk(batched, 31) == 16
+    assert _pilot_chunk(batched, 100) is None  # two batches already
+    assert _pilot_chunk(SimpleNamespace(), 64) is None  # a model of one row per call
+    assert _pilot_chunk(SimpleNamespace(preferred_chunk_size=None), 64) is None

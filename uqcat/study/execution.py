@@ -420,7 +420,8 @@ def _run_locked(study: Study, out_dir: Path, run_trials: Callable[..., Any],
             parts = [p for p in runs_per_point(study) if p not in ("nominal", "spectra")]
 
             def run_part(part: str, part_model: Any, X: np.ndarray | None,
-                         point: Point = point, model: Any = model) -> None:
+                         point: Point = point, model: Any = model,
+                         chunk_size: int | None = None) -> None:
                 path = ledger_path(out_dir, point.index, part)
                 led = _ledger(study, path, point, part, part_model)
                 if retry_failed and (n := led.forget_failed()):
@@ -428,7 +429,8 @@ def _run_locked(study: Study, out_dir: Path, run_trials: Callable[..., Any],
                 try:
                     say(f"point {point.index + 1}/{len(study.points)} ({point.label()}): {part}")
                     common = dict(workers=workers, backend=backend, scheduler=scheduler,
-                                  chunk_size=ex["chunk_size"], ledger=led, resume=True,
+                                  chunk_size=chunk_size or ex["chunk_size"], ledger=led,
+                                  resume=True,
                                   progress=progress)
                     plan = None
                     if part == "sequential":

@@ -497,8 +497,20 @@ def paired(datas: Sequence[Any], name: str, rows: int) -> np.ndarray:
     return P[np.isfinite(P).all(axis=1)]
 
 
+def _pilot_chunk(low: Any, pilot: int) -> int | None:
+    """The chunk size of a low-fidelity model's pilot runs.
+
+    A batched model computes a chunk of its batch size in one call, so a pilot that fits in
+    one batch would run on one worker while the others wait (a minute or two for the
+    batched engine on the study's mesh): it goes out in two chunks instead. The halves
+    depend on the pilot alone, not on the workers, so the outputs do not either.
+    """
+    batch = getattr(low, "preferred_chunk_size", None)
+    return -(-pilot // 2) if batch and 1 < pilot <= batch else None
+
+
 def run_point(study: Any, point: Any, model: Any, out_dir: Path,
-              run: Callable[[str, Any, np.ndarray], None], say: Callable[[str], None]) -> None:
+              run: Callable[..., None], say: Callable[[str], None]) -> None:
     """The exact and low-fidelity trials of one sweep point of a Monte Carlo study.
 
     First the pilot of paired runs, then the allocation (stored in the exact ledger's
@@ -517,8 +529,9 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
     out_dir : Path
         The study's output folder (the ledgers of the point are in it).
     run : callable
-        ``run(part, model, X)`` runs the trials of ``X``, shape (n, n_inputs), into the
-        part's ledger, resuming what it holds.
+        ``run(part, model, X, chunk_size=None)`` runs the trials of ``X``, shape (n,
+        n_inputs), into the part's ledger, resuming what it holds, in chunks of
+        ``chunk_size`` trials (the study's own by default).
     say : callable
         ``say(message)`` reports progress.
 
@@ -551,7 +564,7 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
         X = _design(study, model, pilot)
         run("mc", model, X)
         for name in names:
-            run(part_name(name), lows[name], X)
+            run(part_name(name), lows[name], X, chunk_size=_pilot_chunk(lows[name], pilot))
         datas = [read_ledger(main)] + [
             read_ledger(ledger_path(out_dir, point.index, part_name(n))) for n in names]
         c0 = _mean_cost(datas[0], pilot)
