@@ -6,7 +6,8 @@ script draws many runs from a population and compares, for the mean and the stan
 of nu, the real worth (the spread of the exact-only estimate over that of the multifidelity
 estimate across the draws, per exact trial of cost) with what the runs report: the median of
 their ``equivalent_hi_trials`` per exact trial of cost, with the exact trials' own error from
-the plug-in formula or from the same jackknife as the multifidelity estimate's.
+the plug-in formula or from the same jackknife as the multifidelity estimate's, their quartiles
+and the share of the runs that report at least a given worth.
 
 The population: the 100 installed catenaries of scenario (d) that ``benchmarks/lowfi_vs_exact.py``
 ran on the exact solver and on both batched engines (``docs/runs/lowfi_vs_exact-pairs.npz``,
@@ -15,7 +16,7 @@ ran on the exact solver and on both batched engines (``docs/runs/lowfi_vs_exact-
 
 Usage::
 
-    python benchmarks/mf_worth.py [--n 30 69 750] [--draws 400] [--gauss]
+    python benchmarks/mf_worth.py [--n 30 69 750] [--draws 400] [--gauss] [--at-least 4]
 """
 
 from __future__ import annotations
@@ -38,6 +39,8 @@ def main() -> None:
     ap.add_argument("--costs", type=float, nargs=2, default=[0.379, 0.106])
     ap.add_argument("--gauss", action="store_true")
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--at-least", type=float, default=4.0,
+                    help="print the share of runs that report at least this worth")
     args = ap.parse_args()
     fine = np.load(ROOT / "docs/runs/lowfi_vs_exact-pairs.npz")
     coarse = np.load(ROOT / "docs/runs/lowfi_vs_exact-pairs-coarse.npz")
@@ -68,9 +71,13 @@ def main() -> None:
             se_plug.append(mf_estimate(ys, statistic=stat, error="analytic").hi_only_std_error)
         est, hi, se, se_hi, se_plug = map(np.array, (est, hi, se, se_hi, se_plug))
         real = n0 * (hi.std(ddof=1) / est.std(ddof=1)) ** 2 / cost
+        reported = n0 * (se_hi / se) ** 2 / cost
+        q1, q3 = np.percentile(reported, [25, 75])
         print(f"{stat}: real worth {real:.2f} exact trials per exact trial of cost; reported "
-              f"(median) {np.median(n0 * (se_hi / se) ** 2) / cost:.2f}, with the plug-in error "
+              f"(median) {np.median(reported):.2f}, with the plug-in error "
               f"of the exact trials {np.median(n0 * (se_plug / se) ** 2) / cost:.2f}")
+        print(f"  reported: quartiles {q1:.2f} and {q3:.2f}; at least {args.at_least:g} in "
+              f"{100 * np.mean(reported >= args.at_least):.0f} % of the runs")
         print(f"  spread of the estimates: multifidelity {est.std(ddof=1):.3e}, exact trials "
               f"alone {hi.std(ddof=1):.3e}; mean standard errors: multifidelity {se.mean():.3e}, "
               f"exact trials' jackknife {se_hi.mean():.3e}, plug-in {se_plug.mean():.3e}")
