@@ -40,12 +40,35 @@ def _deviations(cat, n: int, seed: int) -> list[Deviations]:
 
 def test_a_nominal_batch_of_one_is_the_exact_solver(small):
     cat, panto = small
-    engine = BatchedEngine.build(cat, panto, **OPERATION, window_spans=None)
+    # with the exact solver's responses, uncut
+    engine = BatchedEngine.build(cat, panto, **OPERATION, window_spans=None,
+                                 response_rtol=1e-20)
     batched = engine.run([Deviations.zeros(cat)])
     exact = InstalledCatenaryModel(cat, panto, ERRORS, **OPERATION).nominal_outputs()
     for name in OUTPUTS:
         np.testing.assert_allclose(batched[name][0], exact[name], rtol=1e-9, atol=1e-9,
                                    err_msg=name)
+
+
+def test_cut_responses_move_the_outputs_by_far_less_than_the_engine_errs(small):
+    """The default cut of the unit responses (DEFAULT_RESPONSE_RTOL) shortens them and
+    leaves every output within 1e-6 of its value with the exact solver's responses (the
+    engine's own error on nu is of order 1e-4, docs/fast.md)."""
+    from uqcat.model.batched_engine import DEFAULT_RESPONSE_RTOL
+
+    cat, panto = small
+    devs = _deviations(cat, 4, seed=5)
+    full = BatchedEngine.build(cat, panto, **OPERATION, response_rtol=1e-20)
+    cut = BatchedEngine.build(cat, panto, **OPERATION)
+    assert cut.response_rtol == DEFAULT_RESPONSE_RTOL > 1e-20
+    rows = [np.mean(e.offline.bank.hi - e.offline.bank.lo) for e in (full, cut)]
+    assert rows[1] < 0.6 * rows[0]
+    a, b = full.run(devs), cut.run(devs)
+    for name in OUTPUTS:
+        np.testing.assert_allclose(b[name], a[name], rtol=1e-6, atol=1e-6, err_msg=name)
+    assert not all(np.array_equal(a[name], b[name]) for name in OUTPUTS)  # it does cut
+    with pytest.raises(ValueError, match="response_rtol"):
+        BatchedEngine(cat, panto, **OPERATION, response_rtol=1.5)
 
 
 def test_a_batch_is_its_trials_one_by_one(small):

@@ -93,6 +93,15 @@ EXACT_SOLVER = "offline-online"
 #: with 16 trials and 0.18 ms with 64 on the benchmark's band (one thread)
 DEFAULT_BATCH_SIZE = 64
 
+#: Where the engine's unit responses are cut: below this fraction of a response's peak
+#: (``uqcat.dynamics.offline_online.compute_responses``; the exact solver keeps 1e-20). A
+#: response of the benchmark decays by ten decades over about 500 rows on either side of its
+#: dof, and every step superposes some thirty of them for a batch (the contact force's and
+#: the slack droppers'): cut at 1e-10 of its peak a response has 975 rows on 1.2 m elements
+#: instead of 2,548, and the contact force moves by at most 3.6e-7 N over 1,500 steps of 64
+#: trials (``docs/fast.md``).
+DEFAULT_RESPONSE_RTOL = 1e-10
+
 
 def _envelope_arrays(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The envelope of a band factor ``cb`` (kd + 1, n) for the sweeps.
@@ -855,6 +864,10 @@ class BatchedEngine:
     hop_spans : float
         The window moves in steps of this many spans (its factor of ``K_eff`` is rebuilt
         at each).
+    response_rtol : float
+        The unit responses are kept where they exceed this fraction of their peak
+        (:data:`DEFAULT_RESPONSE_RTOL`; 1e-20, the exact solver's, reproduces it to
+        rounding on a nominal batch of one).
 
     Attributes
     ----------
@@ -876,7 +889,8 @@ class BatchedEngine:
                  dt: float = 1e-3, statics: str = "newton", corrections: bool = True,
                  batch_size: int = DEFAULT_BATCH_SIZE,
                  window_spans: tuple[float, float] | None = None,
-                 hop_spans: float = 0.25) -> None:
+                 hop_spans: float = 0.25,
+                 response_rtol: float = DEFAULT_RESPONSE_RTOL) -> None:
         if statics not in STATICS:
             raise ValueError(f"statics: expected one of {', '.join(STATICS)}, got {statics!r}")
         if not (isinstance(batch_size, int) and batch_size >= 1):
@@ -889,6 +903,10 @@ class BatchedEngine:
         self.statics = statics
         self.corrections = bool(corrections)
         self.batch_size = batch_size
+        if not 0.0 <= response_rtol < 1.0:
+            raise ValueError(f"response_rtol: expected a number in [0, 1), got "
+                             f"{response_rtol!r}")
+        self.response_rtol = float(response_rtol)
         span = catenary.layout.span_length
         if window_spans is not None:
             behind, ahead = (float(v) for v in window_spans)
@@ -931,7 +949,7 @@ class BatchedEngine:
             model = build_coupled(shifted, pm.pantograph, dt=self.dt, uplift=self.uplift_n,
                                   contact_stiffness=pm.contact_stiffness)
             sched = contact_schedule(model, self.x)
-            offline = offline_stage(model, sched)
+            offline = offline_stage(model, sched, response_rtol=self.response_rtol)
             kstat = BandedCholesky(((model.K + model.K.T) * 0.5).tocsr())
             E = np.column_stack([contact_vector(model, sched.widx[0], sched.w[0]),
                                  dropper_matrix(model)])
