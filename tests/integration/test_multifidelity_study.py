@@ -234,12 +234,12 @@ def test_a_pilot_within_one_batch_goes_out_in_two_chunks():
     alone (the outputs must not depend on the workers)."""
     from types import SimpleNamespace
 
-    from uqcat.study.multifidelity import _pilot_chunk
+    from uqcat.study.multifidelity import pilot_chunk_size
 
     batched = SimpleNamespace(preferred_chunk_size=64)
-    assert _pilot_chunk(batched, 64) == 32
-    assert _pilot_chunk(batched, 30) == 15
-    assert _pilot_chunk(batched, 31) == 16
-    assert _pilot_chunk(batched, 100) is None  # two batches already
-    assert _pilot_chunk(SimpleNamespace(), 64) is None  # a model of one row per call
-    assert _pilot_chunk(SimpleNamespace(preferred_chunk_size=None), 64) is None
+    assert pilot_chunk_size(batched, 64) == 32
+    assert pilot_chunk_size(batched, 30) == 15
+    assert pilot_chunk_size(batched, 31) == 16
+    assert pilot_chunk_size(batched, 100) is None  # two batches already
+    assert pilot_chunk_size(SimpleNamespace(), 64) is None  # a model of one row per call
+    assert pilot_chunk_size(SimpleNamespace(preferred_chunk_size=None), 64) is None

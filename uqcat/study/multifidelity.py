@@ -497,13 +497,26 @@ def paired(datas: Sequence[Any], name: str, rows: int) -> np.ndarray:
     return P[np.isfinite(P).all(axis=1)]
 
 
-def _pilot_chunk(low: Any, pilot: int) -> int | None:
+def pilot_chunk_size(low: Any, pilot: int) -> int | None:
     """The chunk size of a low-fidelity model's pilot runs.
 
     A batched model computes a chunk of its batch size in one call, so a pilot that fits in
     one batch would run on one worker while the others wait (a minute or two for the
     batched engine on the study's mesh): it goes out in two chunks instead. The halves
     depend on the pilot alone, not on the workers, so the outputs do not either.
+
+    Parameters
+    ----------
+    low : object
+        The low-fidelity black-box model; a batched one has ``preferred_chunk_size``.
+    pilot : int
+        Trials of the pilot.
+
+    Returns
+    -------
+    int or None
+        Half the pilot (rounded up), or None (the study's chunks) when the model takes one
+        row per call or the pilot fills more than one batch.
     """
     batch = getattr(low, "preferred_chunk_size", None)
     return -(-pilot // 2) if batch and 1 < pilot <= batch else None
@@ -564,7 +577,8 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
         X = _design(study, model, pilot)
         run("mc", model, X)
         for name in names:
-            run(part_name(name), lows[name], X, chunk_size=_pilot_chunk(lows[name], pilot))
+            run(part_name(name), lows[name], X,
+                chunk_size=pilot_chunk_size(lows[name], pilot))
         datas = [read_ledger(main)] + [
             read_ledger(ledger_path(out_dir, point.index, part_name(n))) for n in names]
         c0 = _mean_cost(datas[0], pilot)
