@@ -360,14 +360,14 @@ def _small_solve(A: np.ndarray, b: np.ndarray, n: int) -> None:  # pragma: no co
 
 
 @numba.njit(cache=True)
-def _active_set(yh: np.ndarray, G: np.ndarray, GT: np.ndarray,  # pragma: no cover
-                s: np.ndarray, ks: np.ndarray, sigma: np.ndarray, act: np.ndarray,
-                f: np.ndarray, y: np.ndarray, idx: np.ndarray, A: np.ndarray, rhs: np.ndarray,
-                max_block: int, max_iter: int) -> int:
+def _active_set(yh: np.ndarray, GT: np.ndarray, s: np.ndarray,  # pragma: no cover
+                ks: np.ndarray, sigma: np.ndarray, act: np.ndarray, f: np.ndarray, y: np.ndarray,
+                idx: np.ndarray, A: np.ndarray, rhs: np.ndarray, max_block: int,
+                max_iter: int) -> int:
     """``f = kappa max(0, sigma (yh - s G f))`` exactly, as ``lcp.solve_active_set``.
 
-    ``yh`` (m,) the observations without the forces, ``G`` (m, m) their compliance and
-    ``GT`` its transpose (read by rows where the solve reads ``G``'s columns),
+    ``yh`` (m,) the observations without the forces, ``GT`` (m, m) the transpose of their
+    compliance ``G`` (so that the responses to a force are read by rows),
     ``s``, ``sigma`` (m,) the law of ``CoupledModel.law`` and ``ks = kappa sigma``; ``y``,
     ``idx``, ``A``, ``rhs`` are work arrays. ``act`` (bool, m) is the initial guess and
     returns the active set; ``f`` (m,) returns the forces [N]. Whole-set updates for the
@@ -385,7 +385,7 @@ def _active_set(yh: np.ndarray, G: np.ndarray, GT: np.ndarray,  # pragma: no cov
                 na += 1
         if na == 1:
             i = idx[0]
-            f[i] = ks[i] * yh[i] / (1.0 + ks[i] * s[i] * G[i, i])
+            f[i] = ks[i] * yh[i] / (1.0 + ks[i] * s[i] * GT[i, i])
             fi = f[i]
             for r in range(m):
                 y[r] = yh[r] - s[r] * (GT[i, r] * fi)
@@ -393,7 +393,7 @@ def _active_set(yh: np.ndarray, G: np.ndarray, GT: np.ndarray,  # pragma: no cov
             for a in range(na):
                 ia = idx[a]
                 for b in range(na):
-                    A[a, b] = ks[ia] * s[ia] * G[ia, idx[b]]
+                    A[a, b] = ks[ia] * s[ia] * GT[idx[b], ia]
                 A[a, a] += 1.0
                 rhs[a] = ks[ia] * yh[ia]
             _small_solve(A, rhs, na)
@@ -435,7 +435,7 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
                   kd_t: np.ndarray, comp: np.ndarray, Rc: np.ndarray, slot: np.ndarray,
                   kh: float, act: np.ndarray, f: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                   off: np.ndarray, vals: np.ndarray, wire_cols: np.ndarray, head_col: int,
-                  dropper_cols: np.ndarray, yh: np.ndarray, G: np.ndarray, GT: np.ndarray,
+                  dropper_cols: np.ndarray, yh: np.ndarray, GT: np.ndarray,
                   YH: np.ndarray, s: np.ndarray, ks: np.ndarray, sigma: np.ndarray,
                   ybuf: np.ndarray, idx: np.ndarray, A: np.ndarray, rhs: np.ndarray,
                   coef: np.ndarray, CF: np.ndarray, fb: np.ndarray, dmask: np.ndarray
@@ -448,8 +448,8 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
     vectors are the nominal ones; the gap ``gap`` (n_steps + 1, B) [m] and the tensions
     ``n0`` (n_d, B) [N] are each trial's, ``kd_t`` (n_d, B) is the dropper stiffness of the
     law [N/m] and ``kh`` the contact stiffness [N/m]. ``dmask`` (n_d,) marks the droppers
-    inside the computed window. ``G`` and ``GT`` hold the dropper-dropper compliance and its
-    transpose in ``[1:, 1:]``; row and column 0 are filled here. ``f`` (m, B) returns the
+    inside the computed window. ``GT`` holds the transpose of the dropper-dropper
+    compliance in ``[1:, 1:]``; row and column 0 are filled here. ``f`` (m, B) returns the
     forces ``[lambda, p_1 ... p_nd]`` [N] of step ``k``; ``act`` (B, m) carries each trial's
     active set from step to step; the others are work arrays (``YH`` (m, B), ``coef`` (B,),
     ``CF`` (5, B)). Returns the active-set iterations used, or -1.
@@ -458,15 +458,12 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
     nd = b_index.shape[0]
     m = 1 + nd
     # the step's compliance (shared by the batch; only the dropper scale differs)
-    G[0, 0] = comp[k]
     GT[0, 0] = comp[k]
     e = slot[k]
     for d in range(nd):
         acc = 0.0
         for a in range(4):
             acc += w[k, a] * Rc[e, a, d]
-        G[0, 1 + d] = acc
-        G[1 + d, 0] = acc
         GT[0, 1 + d] = acc
         GT[1 + d, 0] = acc
     # every trial's observations without the forces, the trials innermost
@@ -504,7 +501,7 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
             yh[i] = YH[i, t]
         for d in range(nd):
             s[1 + d] = kd_t[d, t]
-        it = _active_set(yh, G, GT, s, ks, sigma, act[t], fb, ybuf, idx, A, rhs, 20, 500)
+        it = _active_set(yh, GT, s, ks, sigma, act[t], fb, ybuf, idx, A, rhs, 20, 500)
         if it < 0:
             return -1
         n_it += it
@@ -1480,9 +1477,8 @@ class BatchedEngine:
         sa_mask = np.asarray(model.sa_mask, dtype=np.bool_)
         _record(0, U, f, sa_index, sa_mask, force, arm_max, slack)
         slack[:] = 0
-        G = np.zeros((m, m))
-        G[1:, 1:] = off.dropper_dropper
-        GT = np.ascontiguousarray(G.T)
+        GT = np.zeros((m, m))  # the compliance, transposed: its columns read as rows
+        GT[1:, 1:] = off.dropper_dropper.T
         YH, CF = np.zeros((m, B)), np.zeros((5, B))
         yh, s, ks, sig, ybuf, rhs, coef = (np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m),
                                            np.zeros(m), np.zeros(m), np.zeros(B))
@@ -1554,7 +1550,7 @@ class BatchedEngine:
             _backward(prows, preach, Y, n, N)
             it = _contact_step(k, Y, model.i_head, widx, w, gap, b_index, b_coef, n0, kd_law,
                                off.compliance, Rc, slot, kh, act, f, lo, hi, offs, vals,
-                               wire_cols, off.head_col, dcols, yh, G, GT, YH, s, ks, sig, ybuf,
+                               wire_cols, off.head_col, dcols, yh, GT, YH, s, ks, sig, ybuf,
                                idx, A, rhs, coef, CF, fb, dmask)
             if it < 0:
                 raise RuntimeError(f"step {k}: active set not found")

@@ -430,8 +430,7 @@ def _run_locked(study: Study, out_dir: Path, run_trials: Callable[..., Any],
                     say(f"point {point.index + 1}/{len(study.points)} ({point.label()}): {part}")
                     common = dict(workers=workers, backend=backend, scheduler=scheduler,
                                   chunk_size=chunk_size or ex["chunk_size"], ledger=led,
-                                  resume=True,
-                                  progress=progress)
+                                  resume=True, progress=progress)
                     plan = None
                     if part == "sequential":
                         _run_sequential(study, model, run_trials, common)
