@@ -41,8 +41,7 @@ def _deviations(cat, n: int, seed: int) -> list[Deviations]:
 def test_a_nominal_batch_of_one_is_the_exact_solver(small):
     cat, panto = small
     # with the exact solver's responses, uncut
-    engine = BatchedEngine.build(cat, panto, **OPERATION, window_spans=None,
-                                 response_rtol=1e-20)
+    engine = BatchedEngine.build(cat, panto, **OPERATION, response_rtol=1e-20)
     batched = engine.run([Deviations.zeros(cat)])
     exact = InstalledCatenaryModel(cat, panto, ERRORS, **OPERATION).nominal_outputs()
     for name in OUTPUTS:

@@ -16,10 +16,12 @@ across a batch of trials what the exact solver redoes for every one of them:
   kernels below): the factor and the history operator are read once for ``B`` trials. The
   history of the catenary's rows is ``K_eff u``, carried from the last step, and one
   product of the mass matrix (:class:`uqcat.dynamics.coupled.TiedHistory`), as in the
-  exact solver's loop: 6 entries a row instead of 24. The state is carried as ``u`` and
-  ``z = tie_mass u + a2 v`` (the one vector the mass product reads; the velocities
-  follow from the two where the operator corrections need them), and Newmark's advance
-  runs inside the next step's forward sweep, so each state array is swept once a step.
+  exact solver's loop: 6 entries a row instead of 24. Newmark's advance runs inside the
+  next step's forward sweep, and the state is carried in one array besides the solution,
+  ``w = zu u - z`` with ``z = tie_mass u + a2 v`` the one vector the mass product reads:
+  ``z`` lives only in a ring of the rows about the sweep's, and ``u`` and ``z`` are kept
+  apart only on the rows the operator corrections read. Each step sweeps three arrays of
+  the batch (the solution, ``w`` and ``K_eff u``) instead of four.
 
 What stays per trial:
 
@@ -78,10 +80,8 @@ from uqcat.dynamics.linearisation import free_index, linearise
 from uqcat.dynamics.offline_online import offline_stage
 
 if TYPE_CHECKING:
-    from uqcat.catenary.assembly import FEModel
     from uqcat.catenary.sensitivity import StaticSensitivity
     from uqcat.catenary.spec import Catenary
-    from uqcat.dynamics.coupled import CoupledModel
     from uqcat.model.files import PantographModel
 
 STATICS = ("linear", "newton", "exact")
@@ -119,22 +119,14 @@ def _envelope_arrays(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 # numba kernels: every state array is (n_dofs, B), C order, the trials innermost
 # --------------------------------------------------------------------------------------
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _forward_row(acc: np.ndarray, j: int, j0: int, j1: int, kd: int, cols: np.ndarray,
-                 first: np.ndarray, Y: np.ndarray, bfa: np.ndarray, bfb: np.ndarray
-                 ) -> None:  # pragma: no cover
-    """Row ``j`` of the forward sweep: ``Y[j] = (acc + bf_j - sum_i R[i, j] Y[i]) / R[j, j]``.
+def _forward_row(acc: np.ndarray, j: int, j0: int, kd: int, cols: np.ndarray,
+                 first: np.ndarray, Y: np.ndarray) -> None:  # pragma: no cover
+    """Row ``j`` of the forward sweep: ``Y[j] = (acc - sum_i R[i, j] Y[i]) / R[j, j]``.
 
-    ``acc`` (B,) is the row's right-hand side; the boundary forces ``bfa``, ``bfb``, the
-    factor's columns ``cols`` and their envelope ``first`` are those of
-    :func:`_history_forward`.
+    ``acc`` (B,) is the row's right-hand side; the factor's columns ``cols`` and their
+    envelope ``first`` are those of :func:`_history_forward`, for the rows from ``j0``.
     """
     B = acc.shape[0]
-    if j < j0 + kd:
-        for t in range(B):
-            acc[t] += bfa[j - j0, t]
-    if j >= j1 - kd and j - (j1 - kd) >= 0:
-        for t in range(B):
-            acc[t] += bfb[j - (j1 - kd), t]
     jj = j - j0
     i = j0 + first[jj]  # the rows above the envelope are zeros of the factor
     o = kd - j  # cols[jj, o + i] = R[i, j]
@@ -178,31 +170,56 @@ def _advance_row(U: np.ndarray, Z: np.ndarray, Y: np.ndarray, zy: float, zu: flo
         U[i, t] = y
 
 
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _advance_tied_row(W: np.ndarray, ZR: np.ndarray, Y: np.ndarray, wmap: np.ndarray,
+                      UW: np.ndarray, ZW: np.ndarray, zy: float, zu: float, i: int
+                      ) -> None:  # pragma: no cover
+    """:func:`_advance_row` on catenary row ``i``, its state carried as ``W = zu U - Z``.
+
+    ``Z' = zy Y + zu U - Z = zy Y + W`` and ``W' = zu Y - Z'``: one state array besides the
+    solution ``Y`` (N, B) [m] instead of two. ``Z'`` [N] goes to the ring ``ZR`` (R, B), row
+    ``i % R``, where the mass products of the rows about ``i`` read it; on the rows the
+    operator corrections read (``wmap[i] >= 0``) ``U' = Y`` and ``Z'`` are kept in ``UW``,
+    ``ZW`` (n_watched, B) as well.
+    """
+    r = i % ZR.shape[0]
+    for t in range(W.shape[1]):
+        y = Y[i, t]
+        z = zy * y + W[i, t]
+        ZR[r, t] = z
+        W[i, t] = zu * y - z
+    q = wmap[i]
+    if q >= 0:
+        for t in range(W.shape[1]):
+            UW[q, t] = Y[i, t]
+            ZW[q, t] = ZR[r, t]
+
+
 @numba.njit(cache=True, fastmath=True)
 def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv: np.ndarray,
                      U: np.ndarray, V: np.ndarray, F: np.ndarray, frow: np.ndarray,
                      cols: np.ndarray, first: np.ndarray, kd: int, Y: np.ndarray, j0: int,
-                     j1: int, bfa: np.ndarray, bfb: np.ndarray) -> None:  # pragma: no cover
+                     j1: int) -> None:  # pragma: no cover
     """The history product fused with the forward sweep on the rows ``j0:j1``.
 
-    ``Y = R^{-T} (Hu U + Hv V + F + bf)`` with ``R^T R = K_eff[j0:j1, j0:j1]``. ``indptr``,
-    ``indices`` are the CSR pattern of the history operators and ``hu``, ``hv`` their values
-    on it; ``U``, ``V`` (N, B) the displacements [m] and velocities [m/s] (or, as the engine
+    ``Y = R^{-T} (Hu U + Hv V + F)`` with ``R^T R = K_eff[j0:j1, j0:j1]``. ``indptr``,
+    ``indices`` are the CSR pattern of the history operators' rows ``j0:j1`` and their
+    columns ``j0:j1``, both from 0, and ``hu``, ``hv`` their values on it; ``U``, ``V``
+    (j1 - j0, B) the displacements [m] and velocities [m/s] of those dofs (or, as the engine
     calls it, ``Z = tie_mass U + a2 V`` [N] in place of ``V``, with ``hu``, ``hv`` those of
     ``H`` in that form, :meth:`BatchedEngine._z_coefficients`); ``cols`` holds
     the Cholesky factor's columns, ``cols[j - j0, kd + i - j] = R[i, j]`` (LAPACK's upper
     band, transposed so that a column is contiguous) and ``first[j - j0]`` the first row of
     column ``j`` inside its envelope, relative to ``j0`` (the factor is zero above it); ``F``
-    holds the force rows ``frow[j] >= 0`` [N]; ``bfa`` (kd, B) and ``bfb`` (kd, B) the
-    boundary forces of the first and the last ``kd`` rows (``-K_eff[W, out] u_out`` of the
-    frozen dofs outside the window). ``Y`` (N, B) is written on the rows ``j0:j1``.
+    holds the force rows ``frow[j] >= 0`` [N]. ``Y`` (N, B) is written on the rows
+    ``j0:j1``.
     """
     B = U.shape[1]
     acc = np.empty(B)
     for j in range(j0, j1):
         for t in range(B):
             acc[t] = 0.0
-        for p in range(indptr[j], indptr[j + 1]):
+        for p in range(indptr[j - j0], indptr[j - j0 + 1]):
             c = indices[p]
             a = hu[p]
             b = hv[p]
@@ -212,56 +229,54 @@ def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv
         if fr >= 0:
             for t in range(B):
                 acc[t] += F[fr, t]
-        _forward_row(acc, j, j0, j1, kd, cols, first, Y, bfa, bfb)
+        _forward_row(acc, j, j0, kd, cols, first, Y)
 
 
 @numba.njit(cache=True, fastmath=True)
-def _tied_history_forward(m_ptr: np.ndarray, m_ind: np.ndarray, m_val: np.ndarray,
-                          tie_keff: float, KU: np.ndarray, U: np.ndarray, Z: np.ndarray,
+def _tied_history_forward(m_ptr: np.ndarray, m_ring: np.ndarray, m_val: np.ndarray,
+                          tie_keff: float, KU: np.ndarray, W: np.ndarray, ZR: np.ndarray,
+                          wmap: np.ndarray, UW: np.ndarray, ZW: np.ndarray,
                           F: np.ndarray, frow: np.ndarray, cols: np.ndarray,
-                          first: np.ndarray, kd: int, Y: np.ndarray, j0: int, j1: int,
-                          bfa: np.ndarray, bfb: np.ndarray,
-                          zy: float, zu: float, reach: int, advance: bool
-                          ) -> None:  # pragma: no cover
-    """:func:`_history_forward` on catenary rows with the history as ``K_eff u`` and ``M``.
+                          first: np.ndarray, kd: int, Y: np.ndarray, n: int,
+                          zy: float, zu: float, reach: int) -> None:  # pragma: no cover
+    """Newmark's advance, the history and the forward sweep on the catenary's rows ``0:n``.
 
     On the catenary's rows ``Hu = tie_keff K_eff + tie_mass M`` and ``Hv = a2 M``
     (:class:`uqcat.dynamics.coupled.TiedHistory`), so that the history is ``tie_keff KU
-    + M Z`` with ``KU = K_eff U`` (N, B) carried from the last step and the state carried
-    as ``Z = tie_mass U + a2 V`` (N, B) instead of the velocities: ``m_ptr``, ``m_ind``,
-    ``m_val`` are the CSR arrays of ``M``'s catenary rows, one product of 6 entries a row.
-    On return ``KU`` holds, on the rows ``j0:j1``, this step's right-hand side
-    ``H [U; V] + F`` (without the boundary forces, which stand for the frozen dofs' own
-    part of ``K_eff u``).
+    + M Z`` with ``KU = K_eff U`` (N, B) carried from the last step and ``Z = tie_mass U +
+    a2 V``: ``m_ptr``, ``m_val`` are the CSR arrays of ``M``'s catenary rows, one product
+    of 6 entries a row, and ``m_ring`` their columns modulo the rows of the ring ``ZR``
+    (:func:`_advance_tied_row`). On return ``KU`` holds, on the rows ``0:n``, this step's
+    right-hand side ``H [U; V] + F``.
 
-    With ``advance``, ``Y`` holds the last step's solution on entry and ``U``, ``Z`` the
-    state of the step before: Newmark's advance of the rows ``j0:j1`` to the last step
-    (:func:`_advance_row`, ``zy``, ``zu``) is done here, ``reach`` rows ahead of the row
-    whose mass product reads them (``reach``: the farthest column of a row of ``M`` from
-    its diagonal), so that the state arrays are swept once a step, not twice.
+    ``Y`` holds the last step's solution on entry and ``W`` (n, B) the state of the step
+    before: each row is advanced to the last step (:func:`_advance_tied_row`, ``zy``,
+    ``zu``, ``wmap``, ``UW``, ``ZW``) ``reach`` rows ahead of the row whose mass product
+    reads it (``reach``: the farthest column of a row of ``M`` from its diagonal), so that
+    the state is swept once a step and ``Z`` never leaves the ring.
     """
-    B = U.shape[1]
+    B = W.shape[1]
     acc = np.empty(B)
-    ahead = j0 if advance else j1
-    for j in range(j0, j1):
-        stop = min(j + reach + 1, j1)
+    ahead = 0
+    for j in range(n):
+        stop = min(j + reach + 1, n)
         while ahead < stop:
-            _advance_row(U, Z, Y, zy, zu, ahead)
+            _advance_tied_row(W, ZR, Y, wmap, UW, ZW, zy, zu, ahead)
             ahead += 1
         for t in range(B):
             acc[t] = tie_keff * KU[j, t]
         for p in range(m_ptr[j], m_ptr[j + 1]):
-            c = m_ind[p]
+            c = m_ring[p]
             a = m_val[p]
             for t in range(B):
-                acc[t] += a * Z[c, t]
+                acc[t] += a * ZR[c, t]
         fr = frow[j]
         if fr >= 0:
             for t in range(B):
                 acc[t] += F[fr, t]
         for t in range(B):
             KU[j, t] = acc[t]
-        _forward_row(acc, j, j0, j1, kd, cols, first, Y, bfa, bfb)
+        _forward_row(acc, j, 0, kd, cols, first, Y)
 
 
 @numba.njit(cache=True)
@@ -438,21 +453,20 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
                   dropper_cols: np.ndarray, yh: np.ndarray, GT: np.ndarray,
                   YH: np.ndarray, s: np.ndarray, ks: np.ndarray, sigma: np.ndarray,
                   ybuf: np.ndarray, idx: np.ndarray, A: np.ndarray, rhs: np.ndarray,
-                  coef: np.ndarray, CF: np.ndarray, fb: np.ndarray, dmask: np.ndarray
+                  coef: np.ndarray, CF: np.ndarray, fb: np.ndarray, slack_t: np.ndarray
                   ) -> int:  # pragma: no cover
     """Observe, solve every trial's contact and slack problem, superpose the responses.
 
-    ``Y`` (N, B) holds the history part ``K_eff^{-1} r_n`` [m] and returns the state of
-    step ``k``. The schedule (``widx``, ``w``), the Offline data (``comp``, ``Rc``,
-    ``slot``, the bank ``lo``, ``hi``, ``off``, ``vals`` and its columns) and the dropper
-    vectors are the nominal ones; the gap ``gap`` (n_steps + 1, B) [m] and the tensions
-    ``n0`` (n_d, B) [N] are each trial's, ``kd_t`` (n_d, B) is the dropper stiffness of the
-    law [N/m] and ``kh`` the contact stiffness [N/m]. ``dmask`` (n_d,) marks the droppers
-    inside the computed window. ``GT`` holds the transpose of the dropper-dropper
+    ``Y`` (N, B) holds the history part ``K_eff^{-1} r_n`` [m] and returns the state of step
+    ``k``. The schedule (``widx``, ``w``), the Offline data (``comp``, ``Rc``, ``slot``, the
+    bank ``lo``, ``hi``, ``off``, ``vals`` and its columns) and the dropper vectors are the
+    nominal ones; the gap ``gap`` (n_steps + 1, B) [m] and the tensions ``n0`` (n_d, B) [N]
+    are each trial's, ``kd_t`` (n_d, B) is the dropper stiffness of the law [N/m] and ``kh``
+    the contact stiffness [N/m]. ``GT`` holds the transpose of the dropper-dropper
     compliance in ``[1:, 1:]``; row and column 0 are filled here. ``f`` (m, B) returns the
     forces ``[lambda, p_1 ... p_nd]`` [N] of step ``k``; ``act`` (B, m) carries each trial's
     active set from step to step; the others are work arrays (``YH`` (m, B), ``coef`` (B,),
-    ``CF`` (5, B)). Returns the active-set iterations used, or -1.
+    ``CF`` (5, B), ``slack_t`` (B,) of int). Returns the active-set iterations used, or -1.
     """
     B = Y.shape[1]
     nd = b_index.shape[0]
@@ -482,13 +496,8 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
             r = b_index[d, c]
             for t in range(B):
                 coef[t] += bc * Y[r, t]
-        # a dropper outside the computed window keeps its tension (never slack here)
-        if dmask[d]:
-            for t in range(B):
-                YH[1 + d, t] = n0[d, t] - kd_t[d, t] * coef[t]
-        else:
-            for t in range(B):
-                YH[1 + d, t] = 1e30
+        for t in range(B):
+            YH[1 + d, t] = n0[d, t] - kd_t[d, t] * coef[t]
     s[0] = 1.0
     ks[0] = kh
     sigma[0] = 1.0
@@ -540,64 +549,64 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
             v = vals[off[col] + r - lo[col]]
             for t in range(B):
                 Y[r, t] += CF[q, t] * v
+    # the slack droppers' responses, each for the trials where it is slack (a few of the
+    # batch at a time), else for all
     for d in range(nd):
-        anyf = False
+        nt = 0
         for t in range(B):
             coef[t] = f[1 + d, t]
             if coef[t] != 0.0:
-                anyf = True
-        if not anyf:
+                slack_t[nt] = t
+                nt += 1
+        if nt == 0:
             continue
         col = dropper_cols[d]
         r0 = lo[col]
         o = off[col]
-        for r in range(r0, hi[col]):
-            v = vals[o + r - r0]
-            for t in range(B):
-                Y[r, t] += coef[t] * v
+        if 4 * nt < B:
+            for r in range(r0, hi[col]):
+                v = vals[o + r - r0]
+                for q in range(nt):
+                    t = slack_t[q]
+                    Y[r, t] += coef[t] * v
+        else:
+            for r in range(r0, hi[col]):
+                v = vals[o + r - r0]
+                for t in range(B):
+                    Y[r, t] += coef[t] * v
     return n_it
 
 
 @numba.njit(cache=True)
-def _correction_forces(Y: np.ndarray, U: np.ndarray, Z: np.ndarray,  # pragma: no cover
-                       c2dt: float, beta: float, tie_mass: float, inv_a2: float,
-                       arm_idx: np.ndarray, arm_dk: np.ndarray,
+def _correction_forces(Y: np.ndarray, UW: np.ndarray, ZW: np.ndarray,  # pragma: no cover
+                       wmap: np.ndarray, c2dt: float, beta: float, tie_mass: float,
+                       inv_a2: float, arm_idx: np.ndarray, arm_dk: np.ndarray,
                        b_index: np.ndarray, b_coef: np.ndarray, dk: np.ndarray,
                        g: np.ndarray) -> None:
     """Operator correction ``g = -dK (u + beta v)`` at the new state ``Y``.
 
     ``u = Y`` [m] and ``v = c2dt (Y - U) - V`` [m/s] the velocity it implies, before the
     advance (``c2dt = 2 / dt`` [1/s], ``beta`` the Rayleigh ``beta_r`` [s]), with the last
-    velocities ``V = (Z - tie_mass U) inv_a2`` from the carried state (``inv_a2 =
-    dt / 4``). ``dK`` is the
-    steady-arm blocks ``arm_dk`` (n_sa, 3, 3, B) [N/m] on the rows ``arm_idx`` and the
-    droppers' rank-one terms ``dk b_j b_j^T`` (``dk`` (n_d, B) [N/m]). ``g`` (N, B) [N] is
-    zeroed and written on those rows only.
+    displacements ``U`` and velocities ``V = (Z - tie_mass U) inv_a2`` (``inv_a2 = dt /
+    4``) read from ``UW``, ``ZW`` (n_watched, B), row ``wmap[r]`` for the dof ``r``. ``dK``
+    is the steady-arm blocks ``arm_dk`` (n_sa, 3, 3, B) [N/m] on the rows ``arm_idx`` and
+    the droppers' rank-one terms ``dk b_j b_j^T`` (``dk`` (n_d, B) [N/m]). ``g``
+    (n_watched, B) [N] is written on the watched rows as ``UW``.
     """
     B = Y.shape[1]
     n_sa = arm_idx.shape[0]
     nd = b_index.shape[0]
-    for a in range(n_sa):
-        for i in range(3):
-            r = arm_idx[a, i]
-            if r < 0:
-                continue
-            for t in range(B):
-                g[r, t] = 0.0
-    for d in range(nd):
-        for c in range(6):
-            r = b_index[d, c]
-            for t in range(B):
-                g[r, t] = 0.0
+    g[:] = 0.0
     uu = np.empty((3, B))  # u + beta v on an arm's rows
     for a in range(n_sa):
         for j in range(3):
             rj = arm_idx[a, j]
             if rj < 0:
                 continue
+            q = wmap[rj]
             for t in range(B):
-                vv = (Z[rj, t] - tie_mass * U[rj, t]) * inv_a2
-                uu[j, t] = Y[rj, t] + beta * (c2dt * (Y[rj, t] - U[rj, t]) - vv)
+                vv = (ZW[q, t] - tie_mass * UW[q, t]) * inv_a2
+                uu[j, t] = Y[rj, t] + beta * (c2dt * (Y[rj, t] - UW[q, t]) - vv)
         for i in range(3):
             ri = arm_idx[a, i]
             if ri < 0:
@@ -605,8 +614,9 @@ def _correction_forces(Y: np.ndarray, U: np.ndarray, Z: np.ndarray,  # pragma: n
             for j in range(3):
                 if arm_idx[a, j] < 0:
                     continue
+                qi = wmap[ri]
                 for t in range(B):
-                    g[ri, t] -= arm_dk[a, i, j, t] * uu[j, t]
+                    g[qi, t] -= arm_dk[a, i, j, t] * uu[j, t]
     acc = np.empty(B)  # b_j^T (u + beta v), then times the dropper's dk
     for d in range(nd):
         anyk = False
@@ -619,18 +629,18 @@ def _correction_forces(Y: np.ndarray, U: np.ndarray, Z: np.ndarray,  # pragma: n
             acc[t] = 0.0
         for c in range(6):
             r = b_index[d, c]
+            q = wmap[r]
             bc = b_coef[d, c]
             for t in range(B):
-                vv = (Z[r, t] - tie_mass * U[r, t]) * inv_a2
-                acc[t] += bc * (Y[r, t] + beta * (c2dt * (Y[r, t] - U[r, t]) - vv))
+                vv = (ZW[q, t] - tie_mass * UW[q, t]) * inv_a2
+                acc[t] += bc * (Y[r, t] + beta * (c2dt * (Y[r, t] - UW[q, t]) - vv))
         for t in range(B):
             acc[t] *= dk[d, t]
         for c in range(6):
-            r = b_index[d, c]
+            q = wmap[b_index[d, c]]
             bc = b_coef[d, c]
             for t in range(B):
-                if dk[d, t] != 0.0:
-                    g[r, t] -= acc[t] * bc
+                g[q, t] -= acc[t] * bc  # 0 where the trial's dk is
 
 
 @numba.njit(cache=True)
@@ -643,7 +653,7 @@ def _step_forces(F: np.ndarray, frow: np.ndarray, FC: np.ndarray, i_up: int, upl
     ``2 F_up`` on the pantograph (``uplift`` [N]), ``2 f_const`` (statically slack
     droppers, ``FC``), the previous step's contact and dropper forces (``F_n``, ``f`` at
     ``k - 1``) and the operator correction ``g_n + (2 g_n - g_{n-1})`` (``g1 = g_n``,
-    ``g2 = g_{n-1}``, on the rows ``corr_rows``). ``F`` (n_force_rows, B) [N] is
+    ``g2 = g_{n-1}``, (n_watched, B), on the rows ``corr_rows``). ``F`` (n_force_rows, B) [N] is
     overwritten; ``frow`` maps a dof to its force row.
     """
     nf, B = F.shape
@@ -671,7 +681,7 @@ def _step_forces(F: np.ndarray, frow: np.ndarray, FC: np.ndarray, i_up: int, upl
         r = corr_rows[q]
         fr = frow[r]
         for t in range(B):
-            F[fr, t] += 3.0 * g1[r, t] - g2[r, t]
+            F[fr, t] += 3.0 * g1[q, t] - g2[q, t]
 
 
 @numba.njit(cache=True)
@@ -845,22 +855,11 @@ class BatchedEngine:
         Apply the steady-arm and dropper operator corrections (``False``: the nominal
         operator with the trial's static gap and tensions only).
     batch_size : int
-        Trials advanced together. Measured on the window of the benchmark (6,000 rows,
-        half bandwidth 23, one core): the history product, both sweeps and the advance
-        cost 0.85, 0.60, 0.36, 0.26 and 0.26 ms a trial and step for 8, 16, 32, 64 and
-        128 trials (under load; ``dpbtrs`` took 0.85 ms a column on 9,219 rows then).
-    window_spans : (behind, ahead) or None
-        Only the dofs from ``behind`` spans behind the pantograph to ``ahead`` spans (plus
-        ``hop_spans``) ahead of it are computed; those it has left behind are frozen, those
-        ahead are held in their static state. ``None`` (the default) computes the whole
-        catenary. The window holds the wires along the track at its ends: with the
-        messenger sliding at its supports (the benchmark's nominal) the axial motion
-        reaches the whole catenary, and a window of 3 spans behind and 2 ahead, four times
-        cheaper, followed the exact solver with a correlation of only 0.934 on nu and 0.74
-        on dz_max against 0.9991 and 0.9998 without it (``docs/fast.md``).
-    hop_spans : float
-        The window moves in steps of this many spans (its factor of ``K_eff`` is rebuilt
-        at each).
+        Trials advanced together. Measured on 6,000 rows of the benchmark (the computed
+        window of ``docs/fast.md``, half bandwidth 23, one core): the history product, both
+        sweeps and the advance cost 0.85, 0.60, 0.36, 0.26 and 0.26 ms a trial and step for
+        8, 16, 32, 64 and 128 trials (under load; ``dpbtrs`` took 0.85 ms a column on 9,219
+        rows then).
     response_rtol : float
         The unit responses are kept where they exceed this fraction of their peak
         (:data:`DEFAULT_RESPONSE_RTOL`; 1e-20, the exact solver's, reproduces it to
@@ -876,17 +875,14 @@ class BatchedEngine:
     Raises
     ------
     ValueError
-        For an unknown ``statics``, a ``batch_size`` that is not a positive integer,
-        ``window_spans`` or ``hop_spans`` that are not positive, or a window on a catenary
-        whose dofs are not numbered along the track.
+        For an unknown ``statics``, a ``batch_size`` that is not a positive integer or a
+        ``response_rtol`` outside [0, 1).
     """
 
     def __init__(self, catenary: Catenary, pantograph_model: PantographModel, *,
                  speed_kmh: float, uplift_n: float,
                  dt: float = 1e-3, statics: str = "newton", corrections: bool = True,
                  batch_size: int = DEFAULT_BATCH_SIZE,
-                 window_spans: tuple[float, float] | None = None,
-                 hop_spans: float = 0.25,
                  response_rtol: float = DEFAULT_RESPONSE_RTOL) -> None:
         if statics not in STATICS:
             raise ValueError(f"statics: expected one of {', '.join(STATICS)}, got {statics!r}")
@@ -904,16 +900,6 @@ class BatchedEngine:
             raise ValueError(f"response_rtol: expected a number in [0, 1), got "
                              f"{response_rtol!r}")
         self.response_rtol = float(response_rtol)
-        span = catenary.layout.span_length
-        if window_spans is not None:
-            behind, ahead = (float(v) for v in window_spans)
-            if not (behind > 0 and ahead > 0 and hop_spans > 0):
-                raise ValueError(f"window_spans: expected two positive numbers of spans, got "
-                                 f"{window_spans!r}")
-            self.window = (behind * span, ahead * span)
-        else:
-            self.window = None
-        self._hop_m = float(hop_spans) * span
         self.last_run = BatchedRun()
         self._sens = None
         self._build()
@@ -970,27 +956,34 @@ class BatchedEngine:
         _, k_nom = fem.residual(nom.q, nom.p)
         kf = k_nom[self._free_global][:, self._free_global]
         self._kd_static = half_bandwidth(kf)
-        # history operators on one pattern
-        N = model.N
-        Hu, Hv = model.H[:, :N].tocsr(), model.H[:, N:].tocsr()
+        # the pantograph's rows keep their history operators, on one pattern, and read the
+        # pantograph's own state: the state carried as U and Z = tie_mass U + a2 V, so
+        # that H's rows read Z with the factors Hu - (tie_mass / a2) Hv and Hv / a2
+        N, n = model.N, model.n
+        Hu, Hv = model.H[n:, :N].tocsr(), model.H[n:, N:].tocsr()
         P = (abs(Hu) + abs(Hv)).tocsr()
         P.sort_indices()
-        rows = np.repeat(np.arange(N), np.diff(P.indptr))
+        if P.nnz and P.indices.min() < n:  # pragma: no cover - the contact force couples them
+            raise ValueError("the pantograph's history reads the catenary's state")
+        rows = np.repeat(np.arange(N - n), np.diff(P.indptr))
         self._indptr = P.indptr.astype(np.int64)
-        self._indices = P.indices.astype(np.int64)
-        # the catenary's rows as K_eff u and one mass product (TiedHistory), the state
-        # carried as U and Z = tie_mass U + a2 V, so that H's rows read Z with the factors
-        # Hu - (tie_mass / a2) Hv and Hv / a2
+        self._indices = (P.indices - n).astype(np.int64)
         tied = model.tied_history
         self._tie_mass, self._a2 = tied.mass, 4.0 / self.dt
         hu = np.asarray(Hu[rows, P.indices]).ravel()
         hv = np.asarray(Hv[rows, P.indices]).ravel()
         self._hu = hu - (self._tie_mass / self._a2) * hv
         self._hv = hv / self._a2
+        # the catenary's rows as K_eff u and one mass product (TiedHistory), the mass
+        # product reading Z from a ring of the rows about its own (_advance_tied_row)
         m_ptr, m_ind, m_val = tied.m_csr
-        self._m_ptr, self._m_ind, self._m_val = m_ptr, m_ind.astype(np.int64), m_val
+        if np.any(m_ind >= n):  # pragma: no cover - M has no catenary-pantograph terms
+            raise ValueError("the catenary's mass rows reach the pantograph's dofs")
+        self._m_ptr, self._m_val = m_ptr, m_val
         self._tie_keff = tied.keff
-        self._reach = mass_reach(m_ptr, self._m_ind)
+        self._reach = mass_reach(m_ptr, m_ind.astype(np.int64))
+        self._ring = 2 * self._reach + 1
+        self._m_ring = (m_ind % self._ring).astype(np.int64)
         # the factor in both sweeps' layouts: its columns for the forward sweep, its rows
         # for the backward one, each contiguous
         cb = np.asarray(model.factor.ab)
@@ -1004,11 +997,10 @@ class BatchedEngine:
         self._env = _envelope_arrays(cb)
         self._kd = kd
         keff = newmark_operators(model.M, model.C, model.K, model.coef)[0]
-        self._keff_csr = keff
+        self._keff = keff  # for the first step's K_eff u
         band = np.zeros((kd + 1, N))
         for d in range(kd + 1):
             band[kd - d, d:] = keff.diagonal(d)
-        self._keff_band = band
         n = model.n
         pab = band[:, n:].copy(order="F")
         for d in range(1, kd + 1):
@@ -1019,11 +1011,6 @@ class BatchedEngine:
             if d < N - n:
                 prow[: N - n - d, d] = pcb[kd - d, d:]
         self._pant_factor = (np.ascontiguousarray(pcb.T), prow, *_envelope_arrays(pcb))
-        self._hop_steps = max(1, round(self._hop_m / (self.operation.speed * self.dt)))
-        self._x_of_row = self._row_positions(fem, model)
-        if self.window is not None and np.any(np.diff(self._x_of_row) < -1e-9):
-            raise ValueError("window_spans: the dof order of this catenary does not follow the "
-                             "track; run without a window")
         # dofs
         free = free_index(nom)
         self._free = free
@@ -1046,6 +1033,11 @@ class BatchedEngine:
         self._frows, self._frow = frows, frow
         corr = np.concatenate([model.b_index.ravel(), self._arm_idx[self._arm_idx >= 0].ravel()])
         self._corr_rows = np.unique(corr).astype(np.int64)
+        # the rows whose u and z the operator corrections read (_advance_tied_row)
+        self._wmap = np.full(N, -1, dtype=np.int64)
+        self._wmap[self._corr_rows] = np.arange(len(self._corr_rows))
+        if np.any(self._corr_rows >= model.n):  # pragma: no cover - arms and droppers
+            raise ValueError("the operator corrections reach the pantograph's dofs")
         self.setup_s = time.perf_counter() - t0
 
     def _z_coefficients(self) -> tuple[float, float]:
@@ -1056,21 +1048,6 @@ class BatchedEngine:
         """
         c2 = 2.0 / self.dt
         return self._tie_mass + self._a2 * c2, self._tie_mass - self._a2 * c2
-
-    def _row_positions(self, fem: FEModel, model: CoupledModel) -> np.ndarray:
-        """Position along the track [m] of the node of each permuted catenary row."""
-        mesh = fem.mesh
-        xg = np.full(fem.n_dofs, np.nan)
-        for wire in range(mesh.node_dofs.shape[0]):
-            xg[mesh.node_dofs[wire].reshape(len(mesh.x), -1)] = mesh.x[:, None]
-        xg[mesh.left_slope_dofs] = mesh.x[mesh.arm_cols][:, None]
-        free = self._free_global
-        x_cat = xg[free]  # in the system's order
-        x_row = x_cat[model.perm]
-        # any dof without a node (none in the benchmark) takes its predecessor's position
-        for i in np.flatnonzero(np.isnan(x_row)):
-            x_row[i] = x_row[i - 1] if i else 0.0
-        return x_row
 
     def _arm_blocks(self, q: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Steady-arm tangent blocks at the contact-wire node, shape (n_sa, 3, 3)."""
@@ -1291,7 +1268,7 @@ class BatchedEngine:
             The active sets.
         FC : ndarray, shape (N, B)
             ``f_const`` of each trial, from its statically slack droppers [N].
-        g : ndarray, shape (N, B)
+        g : ndarray, shape (n_watched, B)
             The operator correction ``-dK u`` at rest [N].
         n_iterations : int
             Active-set iterations over the batch.
@@ -1347,10 +1324,11 @@ class BatchedEngine:
             U[:, t] = uF
             for j in active:
                 U[:, t] += f[j] * ke(j)
-        g = np.zeros((N, B))
+        watched = self._corr_rows
+        g = np.zeros((len(watched), B))
         # at rest: u = U, no velocity term (beta = 0)
-        _correction_forces(U, U, np.zeros((N, B)), 0.0, 0.0, 0.0, 1.0, self._arm_idx, dk_arm,
-                           model.b_index, model.b_coef, dk, g)
+        _correction_forces(U, U[watched], np.zeros((len(watched), B)), self._wmap, 0.0, 0.0,
+                           0.0, 1.0, self._arm_idx, dk_arm, model.b_index, model.b_coef, dk, g)
         return U, forces, act, FC, g, n_it
 
     def _trial_static_factor(self, dk_arm: np.ndarray, dk: np.ndarray) -> np.ndarray:
@@ -1383,62 +1361,6 @@ class BatchedEngine:
             raise np.linalg.LinAlgError("the trial's static stiffness is not positive definite")
         return cb
 
-    # --- the computed window ---------------------------------------------------------------
-    def _window_factor(self, j0: int, j1: int
-                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Cholesky factor of ``K_eff[j0:j1, j0:j1]`` for both sweeps.
-
-        Its columns, its rows and their envelope (:func:`_envelope_arrays`).
-        """
-        kd = self._kd
-        ab = self._keff_band[:, j0:j1].copy(order="F")
-        for d in range(1, kd + 1):
-            ab[kd - d, : min(d, j1 - j0)] = 0.0  # entries of rows before j0
-        cb, info = lapack.dpbtrf(ab, lower=0)
-        if info != 0:  # pragma: no cover - K_eff is positive definite
-            raise np.linalg.LinAlgError(f"window factor: dpbtrf info={info}")
-        n = j1 - j0
-        rows = np.zeros((n, kd + 1))
-        for d in range(kd + 1):
-            if d < n:
-                rows[: n - d, d] = cb[kd - d, d:]
-        return (np.ascontiguousarray(cb.T), rows, *_envelope_arrays(cb))
-
-    def _boundary_force(self, U: np.ndarray, j0: int, j1: int, lo: int, hi: int
-                        ) -> tuple[np.ndarray, np.ndarray]:
-        """``-K_eff[W, out] U[out]`` on the first and the last ``kd`` rows of ``lo:hi``.
-
-        ``U`` (N, B) is the state [m], ``j0:j1`` the rows that may lie outside the window
-        (the catenary's) and ``lo:hi`` the window ``W`` among them; ``out`` are the rows
-        beside it within the half bandwidth ``kd``. Returns the forces on the window's
-        first and last ``kd`` rows, each (kd, B) [N].
-        """
-        kd = self._kd
-        band = self._keff_band
-        B = U.shape[1]
-        bfa = np.zeros((kd, B))
-        bfb = np.zeros((kd, B))
-        for r in range(kd):
-            j = lo + r
-            if j < hi:
-                for i in range(max(0, j - kd), lo):
-                    bfa[r] -= band[kd + i - j, j] * U[i]
-            j = hi - kd + r
-            if lo <= j < hi:
-                for i in range(hi, min(j1, j + kd + 1)):
-                    bfb[r] -= band[kd + j - i, i] * U[i]
-        return bfa, bfb
-
-    def _window_rows(self, x_p: float) -> tuple[int, int]:
-        """Catenary rows computed while the pantograph is at ``x_p`` [m]."""
-        n = self.model.n
-        if self.window is None:
-            return 0, n
-        behind, ahead = self.window
-        j0 = int(np.searchsorted(self._x_of_row, x_p - behind, side="left"))
-        j1 = int(np.searchsorted(self._x_of_row, x_p + ahead + self._hop_m, side="right"))
-        return j0, max(j0 + 1, min(n, j1))
-
     def _integrate(self, ts: TrialStatics) -> SimpleNamespace:
         """:meth:`integrate` without the BLAS thread limit."""
         model, sched, off = self.model, self.schedule, self.offline
@@ -1459,10 +1381,16 @@ class BatchedEngine:
         U, f, act, FCfull, g, n_it = self._start(ts_law, dk_arm, dk_all)
         tm, a2 = self._tie_mass, self._a2
         zy, zu = self._z_coefficients()
-        Z = tm * U  # tie_mass U + a2 V, at rest
-        # K_eff u, carried from step to step; set on the window's rows whenever it is set
-        KU = np.zeros((N, B))
-        Y = U.copy()  # rows never computed keep their static state
+        KU = self._keff @ U  # K_eff u, carried from step to step
+        Y = U.copy()  # the last step's solution
+        # the catenary's state as W = zu U - Z; at rest Z = tie_mass U, and the first step's
+        # advance from Y = U then starts from it: Z = zy U + W
+        W = (tm - zy) * U[:n]
+        ZR = np.zeros((self._ring, B))  # Z on the rows about the forward sweep's
+        watched = self._corr_rows
+        UW, ZW = U[watched], tm * U[watched]  # U and Z on the rows the corrections read
+        Up = U[n:].copy()  # the pantograph's U and Z
+        Zp = tm * Up
         FC = np.ascontiguousarray(2.0 * FCfull[self._frows])
         F = np.zeros((len(self._frows), B))
         g1 = g.copy()
@@ -1483,6 +1411,7 @@ class BatchedEngine:
         yh, s, ks, sig, ybuf, rhs, coef = (np.zeros(m), np.zeros(m), np.zeros(m), np.zeros(m),
                                            np.zeros(m), np.zeros(m), np.zeros(B))
         idx = np.zeros(m, dtype=np.int64)
+        slack_t = np.zeros(B, dtype=np.int64)
         A = np.zeros((m, m))
         fb = np.zeros(m)
         bank = off.bank
@@ -1501,65 +1430,35 @@ class BatchedEngine:
         kh = float(model.contact_stiffness)
         kd = self._kd
         pcols, prows, pfirst, preach = self._pant_factor
-        zeros_kd = np.zeros((kd, B))
-        d_lo, d_hi = lo[dcols], hi[dcols]
-        j0 = j1 = -1
-        cols_w = rows_w = first_w = reach_w = bfa = bfb = dk = dmask = None
-        # Newmark's advance of a step is done in the next step's forward sweep
+        cols, rows = self._cols[:n], self._rows[:n]
+        first, reach = self._env[0][:n], self._env[1][:n]
+        # Newmark's advance of a step is done in the next step's forward sweep (the
+        # pantograph's after it)
         pending = False
-        self._n_windows = 0
-        self._window_dofs = 0
         for k in range(1, n_steps + 1):
-            if self.window is None:
-                new = (0, n) if j0 < 0 else (j0, j1)
-            elif j0 < 0 or (k - 1) % self._hop_steps == 0:
-                new = self._window_rows(self.x[k])
-            else:
-                new = (j0, j1)
-            if new != (j0, j1):
-                n0_, n1_ = new
-                if pending:  # the last step's advance, before the window moves
-                    _advance(U, Z, Y, zy, zu, j0, j1)
-                    _advance(U, Z, Y, zy, zu, n, N)
-                    pending = False
-                if j0 >= 0:
-                    Z[j0:n0_] = tm * U[j0:n0_]  # rows left behind: frozen, V = 0
-                j0, j1 = n0_, n1_
-                cols_w, rows_w, first_w, reach_w = (
-                    (self._cols[:n], self._rows[:n], self._env[0][:n], self._env[1][:n])
-                    if (j0, j1) == (0, n) else self._window_factor(j0, j1))
-                bfa, bfb = self._boundary_force(U, 0, n, j0, j1) if self.window else (
-                    zeros_kd, zeros_kd)
-                # afresh on the window's rows: those that join it had K_eff u with their
-                # neighbours' old state
-                KU[j0:j1] = self._keff_csr[j0:j1] @ U
-                dmask = (d_lo >= j0) & (d_hi <= j1)
-                dk = np.ascontiguousarray(dk_all * dmask[:, None])
-                self._n_windows += 1
-            self._window_dofs += j1 - j0
             _step_forces(F, self._frow, FC, model.i_up, self.uplift_n, k, widx, w,
                          model.i_head, b_index, b_coef, f, self._corr_rows, g1, g2)
-            _tied_history_forward(self._m_ptr, self._m_ind, self._m_val, self._tie_keff, KU,
-                                  U, Z, F, self._frow, cols_w, first_w, kd, Y, j0, j1, bfa,
-                                  bfb, zy, zu, self._reach, pending)
+            _tied_history_forward(self._m_ptr, self._m_ring, self._m_val, self._tie_keff, KU,
+                                  W, ZR, self._wmap, UW, ZW, F, self._frow, cols, first, kd,
+                                  Y, n, zy, zu, self._reach)
             if pending:
-                _advance(U, Z, Y, zy, zu, n, N)
-            _history_forward(self._indptr, self._indices, self._hu, self._hv, U, Z, F,
-                             self._frow, pcols, pfirst, kd, Y, n, N, zeros_kd, zeros_kd)
-            _backward(rows_w, reach_w, Y, j0, j1)
+                _advance(Up, Zp, Y[n:], zy, zu, 0, N - n)
+            _history_forward(self._indptr, self._indices, self._hu, self._hv, Up, Zp, F,
+                             self._frow, pcols, pfirst, kd, Y, n, N)
+            _backward(rows, reach, Y, 0, n)
             _backward(prows, preach, Y, n, N)
             it = _contact_step(k, Y, model.i_head, widx, w, gap, b_index, b_coef, n0, kd_law,
                                off.compliance, Rc, slot, kh, act, f, lo, hi, offs, vals,
                                wire_cols, off.head_col, dcols, yh, GT, YH, s, ks, sig, ybuf,
-                               idx, A, rhs, coef, CF, fb, dmask)
+                               idx, A, rhs, coef, CF, fb, slack_t)
             if it < 0:
                 raise RuntimeError(f"step {k}: active set not found")
             n_it += it
             _carry_loads(KU, k, f, widx, w, wire_cols, model.i_head, b_index, b_coef)
             if self.corrections:
                 g1, g2 = g2, g1
-                _correction_forces(Y, U, Z, c2, beta, tm, 1.0 / a2, self._arm_idx, dk_arm,
-                                   b_index, b_coef, dk, g1)
-            pending = True  # U, Z <- Y in the next step's forward sweep
+                _correction_forces(Y, UW, ZW, self._wmap, c2, beta, tm, 1.0 / a2,
+                                   self._arm_idx, dk_arm, b_index, b_coef, dk_all, g1)
+            pending = True  # the state <- Y in the next step's forward sweep
             _record(k, Y, f, sa_index, sa_mask, force, arm_max, slack)
         return SimpleNamespace(force=force, arm_max=arm_max, slack=slack, n_iterations=n_it)
