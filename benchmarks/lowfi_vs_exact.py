@@ -2,19 +2,20 @@
 
 Scenario (d) of "Stochastic Monte Carlo simulations of the pantograph-catenary dynamic
 interaction to allow for uncertainties introduced during catenary installation" (the
-``combined`` study's errors: dropper length sigma 6.6 mm, support height sigma 20 mm,
-300 km/h, F_up 168.47 N) on the same random installed catenaries with both solvers, in one
-run: the exact trials in a worker process (one core, one trial after the other, as a study
-runs them), the batched engine (:class:`uqcat.model.batched_engine.BatchedEngine`) in this
-process at the same time. Prints, per output, the correlation of the two samples, the
-largest and median differences, and the cost per trial of each side (wall and CPU time,
-the batched side's set-up and statics included) and their ratio.
+``combined`` study's errors: dropper length sigma 6.6 mm, support height sigma 20 mm, 300
+km/h, F_up 168.47 N, or another speed of section 6.3 with its F_up) on the same random
+installed catenaries with both solvers, in one run: the exact trials in a worker process
+(one core, one trial after the other, as a study runs them), the batched engine
+(:class:`uqcat.model.batched_engine.BatchedEngine`) in this process at the same time.
+Prints, per output, the correlation of the two samples, the largest and median differences,
+and the cost per trial of each side (wall and CPU time, the batched side's set-up and
+statics included) and their ratio.
 
 Usage::
 
     python benchmarks/lowfi_vs_exact.py [--trials 100] [--n-spans 20] [--seed 2024]
-        [--batch-size 64] [--statics newton] [--window none] [--no-corrections]
-        [--element-length M] [--dt S]
+        [--batch-size 64] [--statics newton] [--no-corrections]
+        [--element-length M] [--dt S] [--speed-kmh 300]
         [--exact-store FILE ...] [--timed 4] [--exact-only [--reverse]]
 """
 
@@ -38,8 +39,8 @@ from uqcat.model.installed_catenary import InstalledCatenaryModel
 
 ROOT = Path(__file__).resolve().parents[1]
 ERRORS = {"dropper_length": 6.6e-3, "support_height": 0.02}
-SPEED_KMH = 300.0
-UPLIFT_N = 168.47
+#: the speeds of section 6.3 and their uplift forces F_up [N]
+UPLIFT_N = {200.0: 114.07, 250.0: 138.33, 300.0: 168.47}
 # the targets of the issue: correlation with the exact solver, and the cost ratio
 TARGETS = {"nu": 0.995, "dz_max_mm": 0.99, "f_max_n": 0.99}
 COST_RATIO = 1.0 / 8.0
@@ -58,7 +59,7 @@ def design(catenary, n: int, seed: int) -> np.ndarray:
 
 
 def exact_side(n_spans: int, X: np.ndarray, todo: np.ndarray | None = None,
-               store: Path | None = None) -> dict:
+               store: Path | None = None, speed_kmh: float = 300.0) -> dict:
     """Exact trials one after the other (worker process); outputs and per-trial costs.
 
     Only the rows ``todo`` (all by default) are computed; with ``store``, every finished
@@ -68,10 +69,10 @@ def exact_side(n_spans: int, X: np.ndarray, todo: np.ndarray | None = None,
     from threadpoolctl import threadpool_limits
 
     cat, panto = load(n_spans)
-    model = InstalledCatenaryModel(cat, panto, ERRORS, speed_kmh=SPEED_KMH, uplift_n=UPLIFT_N,
-                                   solver="offline-online")
+    model = InstalledCatenaryModel(cat, panto, ERRORS, speed_kmh=speed_kmh,
+                                   uplift_n=UPLIFT_N[speed_kmh], solver="offline-online")
     model.nominal_outputs()  # the nominal form-finding, shared by the trials as in a study
-    old = _read_store(store, X) if store and store.exists() else None
+    old = _read_store(store, X, speed_kmh) if store and store.exists() else None
     Y, wall, cpu, done = (old if old else (np.full((len(X), len(OUTPUTS)), np.nan),
                                            np.zeros(len(X)), np.zeros(len(X)),
                                            np.zeros(len(X), dtype=bool)))
@@ -86,18 +87,18 @@ def exact_side(n_spans: int, X: np.ndarray, todo: np.ndarray | None = None,
             wall[i], cpu[i] = time.perf_counter() - t0, time.process_time() - c0
             done[i] = True
             if store:
-                np.savez(store, X=X, Y=Y, wall=wall, cpu=cpu, done=done)
+                np.savez(store, X=X, Y=Y, wall=wall, cpu=cpu, done=done, speed_kmh=speed_kmh)
             if (n + 1) % 10 == 0:
                 print(f"  exact: {n + 1}/{len(todo)} trials, {np.mean(wall[todo[: n + 1]]):.2f} "
                       f"s wall, {np.mean(cpu[todo[: n + 1]]):.2f} s CPU a trial", flush=True)
     return {"Y": Y, "wall": wall, "cpu": cpu, "done": done}
 
 
-def _merged_store(stores: list[Path], X: np.ndarray):
-    """The exact trials of several stores of the same design, or None."""
+def _merged_store(stores: list[Path], X: np.ndarray, speed_kmh: float):
+    """The exact trials of several stores of the same design and speed, or None."""
     merged = None
     for store in stores:
-        part = _read_store(store, X)
+        part = _read_store(store, X, speed_kmh)
         if part is None:
             continue
         if merged is None:
@@ -109,19 +110,22 @@ def _merged_store(stores: list[Path], X: np.ndarray):
     return merged
 
 
-def _read_store(store: Path, X: np.ndarray):
-    """The stored exact trials of the same design, or None."""
+def _read_store(store: Path, X: np.ndarray, speed_kmh: float):
+    """The stored exact trials of the same design and speed, or None."""
     if not store.exists():
         return None
     with np.load(store) as z:
         if z["X"].shape != X.shape or not np.array_equal(z["X"], X):
             raise SystemExit(f"{store}: holds another design (other seed, trials or spans)")
+        stored = float(z["speed_kmh"]) if "speed_kmh" in z.files else 300.0  # older stores
+        if stored != speed_kmh:
+            raise SystemExit(f"{store}: holds trials at {stored:g} km/h, not {speed_kmh:g}")
         return z["Y"].copy(), z["wall"].copy(), z["cpu"].copy(), z["done"].copy()
 
 
 def batched_side(n_spans: int, X: np.ndarray, *, batch_size: int, statics: str,
-                 corrections: bool, window, element_length: float | None = None,
-                 dt: float = 1e-3) -> dict:
+                 corrections: bool, element_length: float | None = None,
+                 dt: float = 1e-3, speed_kmh: float = 300.0) -> dict:
     """The batched engine on the same installed catenaries (with ``element_length`` [m],
     on a mesh of its own, and a step of ``dt`` [s]); outputs and costs."""
     from threadpoolctl import threadpool_limits
@@ -138,9 +142,10 @@ def batched_side(n_spans: int, X: np.ndarray, *, batch_size: int, statics: str,
     nominal_state(cat)  # the nominal form-finding, as on the exact side (not counted)
     with threadpool_limits(limits=1):
         t0, c0 = time.perf_counter(), time.process_time()
-        engine = BatchedEngine.build(cat, panto, speed_kmh=SPEED_KMH, uplift_n=UPLIFT_N,
+        engine = BatchedEngine.build(cat, panto, speed_kmh=speed_kmh,
+                                     uplift_n=UPLIFT_N[speed_kmh],
                                      statics=statics, corrections=corrections,
-                                     batch_size=batch_size, window_spans=window, dt=dt)
+                                     batch_size=batch_size, dt=dt)
         if statics != "exact":
             engine.static_states([space.deviations(X[0])])  # the sensitivities, in set-up
         setup_wall, setup_cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -158,12 +163,12 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=2024)
     ap.add_argument("--batch-size", type=int, default=64)
     ap.add_argument("--statics", default="newton")
-    ap.add_argument("--window", default="none",
-                    help="spans behind,ahead (e.g. 3,2); \"none\" (the default) for all")
     ap.add_argument("--no-corrections", action="store_true")
     ap.add_argument("--element-length", type=float, default=None,
                     help="the batched side's element length [m] (the model file's if omitted)")
     ap.add_argument("--dt", type=float, default=1e-3, help="the batched side's time step [s]")
+    ap.add_argument("--speed-kmh", type=float, default=300.0, choices=sorted(UPLIFT_N),
+                    help="the train speed [km/h], with the paper's F_up at it")
     ap.add_argument("--save", type=Path, default=None, help="write both samples to this .npz")
     ap.add_argument("--exact-store", type=Path, default=None, nargs="+",
                     help="keep the exact trials here (.npz); a rerun computes only the missing "
@@ -178,21 +183,24 @@ def main() -> None:
 
     cat, _ = load(args.n_spans)
     X = design(cat, args.trials, args.seed)
+    speed = args.speed_kmh
     print(f"{args.trials} installed catenaries of scenario (d), {args.n_spans} spans, "
-          f"seed {args.seed}; batched: batch {args.batch_size}, statics {args.statics!r}, "
-          f"corrections {not args.no_corrections}, window {args.window} spans, elements "
-          f"{args.element_length or 'of the model file'} m, step {args.dt} s", flush=True)
+          f"{speed:g} km/h, F_up {UPLIFT_N[speed]} N, seed {args.seed}; batched: batch "
+          f"{args.batch_size}, statics {args.statics!r}, corrections "
+          f"{not args.no_corrections}, elements {args.element_length or 'of the model file'} m, "
+          f"step {args.dt} s", flush=True)
     if args.exact_only:
         if not args.exact_store:
             raise SystemExit("--exact-only needs --exact-store")
-        old = _merged_store(args.exact_store, X)
+        old = _merged_store(args.exact_store, X, speed)
         todo = np.arange(len(X)) if old is None else np.flatnonzero(~old[3])
-        exact_side(args.n_spans, X, todo[::-1] if args.reverse else todo, args.exact_store[0])
+        exact_side(args.n_spans, X, todo[::-1] if args.reverse else todo, args.exact_store[0],
+                   speed)
         return
     todo = None
     stored = None
     if args.exact_store:
-        stored = _merged_store(args.exact_store, X)
+        stored = _merged_store(args.exact_store, X, speed)
         if stored is not None:
             missing = np.flatnonzero(~stored[3])
             # the cost is measured in this run: a few stored trials are re-run beside the
@@ -200,11 +208,10 @@ def main() -> None:
             todo = np.unique(np.concatenate([missing, np.arange(min(args.timed, len(X)))]))
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=1) as pool:
-        fut = pool.submit(exact_side, args.n_spans, X, todo, None)
-        window = None if args.window == "none" else tuple(map(float, args.window.split(",")))
+        fut = pool.submit(exact_side, args.n_spans, X, todo, None, speed)
         b = batched_side(args.n_spans, X, batch_size=args.batch_size, statics=args.statics,
-                         corrections=not args.no_corrections, window=window,
-                         element_length=args.element_length, dt=args.dt)
+                         corrections=not args.no_corrections,
+                         element_length=args.element_length, dt=args.dt, speed_kmh=speed)
         print(f"  batched side done after {time.perf_counter() - t0:.0f} s", flush=True)
         e = fut.result()
     print(f"both sides done after {time.perf_counter() - t0:.0f} s\n")
