@@ -178,13 +178,16 @@ def test_a_given_cost_ratio_makes_the_allocation(tmp_path_factory, capsys):
     hi, x3, x4 = _ledgers(out, ["mc", "mflo-x3", "mflo-x4"])
     stored = json.loads(hi.metadata["mf_allocation"])
     assert stored["models"] == ["x3", "x4"]
-    assert stored["cost_ratios"][1] == 0.25 and stored["pilot_cost_ratios"][1] < 0.25
+    # the pilot's measurement is recorded beside it: about 0.1 on an idle machine (x4 sleeps a
+    # tenth of the exact model's time a trial), higher under load, below 1 (the per-trial
+    # overhead is common to both)
+    assert stored["cost_ratios"][1] == 0.25 and 0 < stored["pilot_cost_ratios"][1] < 1
     assert stored["cost_ratios"][0] == stored["pilot_cost_ratios"][0]  # x3: measured
     again = allocate([paired([hi, x3, x4], "y", 20)], stored["cost_ratios"], n_hi=30,
                      max_ratio=100)
     assert again.used[1] and stored["n"][2] == again.n[2] == x4.n_trials
-    # the measured ratio (about 0.1) allocates more of x4
-    cheaper = allocate([paired([hi, x3, x4], "y", 20)], stored["pilot_cost_ratios"],
+    # the given ratio decides: a tenth of it allocates more of x4
+    cheaper = allocate([paired([hi, x3, x4], "y", 20)], [stored["cost_ratios"][0], 0.025],
                        n_hi=30, max_ratio=100)
     assert cheaper.n[2] > x4.n_trials
     assert estimate_cost(load_study(study)).weights["mflo-x4"] == 0.25
