@@ -640,7 +640,7 @@ def _correction_forces(Y: np.ndarray, UW: np.ndarray, ZW: np.ndarray,  # pragma:
             q = wmap[b_index[d, c]]
             bc = b_coef[d, c]
             for t in range(B):
-                g[q, t] -= acc[t] * bc  # 0 where the trial's dk is
+                g[q, t] -= acc[t] * bc  # acc is 0 where the trial's dk is 0
 
 
 @numba.njit(cache=True)
