@@ -32,6 +32,7 @@ from pathlib import Path
 import chaospy
 import numpy as np
 from joblib import Parallel, delayed
+from paper import UPLIFT_N
 from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
@@ -47,7 +48,6 @@ BOUNDS = ((0.0, 100.0), (20000.0, 22000.0), (0.0, 0.060), (np.log10(300.0), 4.0)
 OUTPUTS = ("nu", "dz_max_mm", "f_max_n", "f_mean_n")
 TABLE3 = (0.2589, 50.22, 256.24, 157.3)  # Table 3 at 300 km/h; F_mean: EN 50367's target
 TOLERANCES = (0.05, 0.10, 0.10, 0.02)  # the fidelity issue's targets
-UPLIFT = {300: 168.47, 250: 138.33, 200: 114.07}  # the paper, section 6.3
 
 
 def models(theta: np.ndarray):
@@ -68,7 +68,7 @@ def run(theta: np.ndarray, speed_kmh: int = 300) -> tuple[np.ndarray, float]:
     with threadpool_limits(1):
         t0 = time.perf_counter()
         cat, panto = models(theta)
-        m = simulate(cat, panto, speed_kmh=speed_kmh, uplift_n=UPLIFT[speed_kmh]).metrics
+        m = simulate(cat, panto, speed_kmh=speed_kmh, uplift_n=UPLIFT_N[speed_kmh]).metrics
         return np.array([m[k] for k in OUTPUTS]), time.perf_counter() - t0
 
 

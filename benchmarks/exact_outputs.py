@@ -17,13 +17,14 @@ import time
 from pathlib import Path
 
 import numpy as np
+from paper import SCENARIOS, UPLIFT_N
 
 from uqcat.model.files import load_catenary, load_pantograph
 from uqcat.model.installed_catenary import InstalledCatenaryModel
 from uqcat.model.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-ERRORS = {"dropper_length": 6.6e-3, "support_height": 0.02}  # the paper, sections 4.1, 4.3
+ERRORS = SCENARIOS["d"][0]
 SEED = 20261216
 
 
@@ -33,10 +34,11 @@ def main() -> None:
     args = ap.parse_args()
     cat = load_catenary(ROOT / "models/catenary/benchmark.toml")
     panto = load_pantograph(ROOT / "models/pantograph/benchmark.toml")
-    model = InstalledCatenaryModel(cat, panto, errors=ERRORS, speed_kmh=300, uplift_n=168.47)
+    model = InstalledCatenaryModel(cat, panto, errors=ERRORS, speed_kmh=300,
+                                   uplift_n=UPLIFT_N[300.0])
     X = model.space.from_unit(np.random.default_rng(SEED).random((3, model.space.n_inputs)))
     t0 = time.perf_counter()
-    nominal = simulate(cat, panto, speed_kmh=300, uplift_n=168.47)
+    nominal = simulate(cat, panto, speed_kmh=300, uplift_n=UPLIFT_N[300.0])
     print(f"nominal {time.perf_counter() - t0:.1f} s", flush=True)
     data = {"errors": ERRORS, "seed": SEED,
             "nominal": {k: float(v) for k, v in nominal.metrics.items()}, "installed": []}

@@ -16,13 +16,13 @@ import time
 from pathlib import Path
 
 from fidelity_steps import elasticity
+from paper import UPLIFT_N
 
 from uqcat.catenary.spec import vary
 from uqcat.model.files import load_catenary, load_pantograph
 from uqcat.model.simulation import simulate
 
 ROOT = Path(__file__).resolve().parents[1]
-UPLIFT = {300: 168.47, 250: 138.33, 200: 114.07}  # the paper, section 6.3
 
 
 def variants(cat):
@@ -65,7 +65,7 @@ def main() -> None:
         e_s, e_m = elasticity(c)
         for v in speeds:
             t0 = time.perf_counter()
-            m = simulate(c, panto, speed_kmh=v, uplift_n=UPLIFT[v]).metrics
+            m = simulate(c, panto, speed_kmh=v, uplift_n=UPLIFT_N[v]).metrics
             print(f"| {label} | {e_s:.3f} | {e_m:.3f} | {v} | {m['nu']:.4f} | "
                   f"{m['f_mean_n']:.1f} | {m['f_max_n']:.1f} | {m['dz_max_mm']:.2f} | "
                   f"{m['t_cl_percent']:.2f} | {time.perf_counter() - t0:.0f} |", flush=True)

@@ -3,8 +3,9 @@
 Scenario (d) of "Stochastic Monte Carlo simulations of the pantograph-catenary dynamic
 interaction to allow for uncertainties introduced during catenary installation" (the
 ``combined`` study's errors: dropper length sigma 6.6 mm, support height sigma 20 mm, 300
-km/h, F_up 168.47 N, or another speed of section 6.3 with its F_up) on the same random
-installed catenaries with both solvers, in one run: the exact trials in a worker process
+km/h, F_up 168.47 N; or another scenario the engine represents, (a), (c) or (c'), or another
+speed of section 6.3 with its F_up) on the same random installed catenaries with both
+solvers, in one run: the exact trials in a worker process
 (one core, one trial after the other, as a study runs them), the batched engine
 (:class:`uqcat.model.batched_engine.BatchedEngine`) in this process at the same time.
 Prints, per output, the correlation of the two samples, the largest and median differences,
@@ -15,7 +16,7 @@ Usage::
 
     python benchmarks/lowfi_vs_exact.py [--trials 100] [--n-spans 20] [--seed 2024]
         [--batch-size 64] [--statics newton] [--no-corrections]
-        [--element-length M] [--dt S] [--speed-kmh 300]
+        [--element-length M] [--dt S] [--speed-kmh 300] [--scenario d]
         [--exact-store FILE ...] [--timed 4] [--exact-only [--reverse]]
 """
 
@@ -31,6 +32,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
+from paper import SCENARIOS, UPLIFT_N
 
 from uqcat.catenary.spec import vary
 from uqcat.model.error_space import OUTPUTS, error_space
@@ -38,9 +40,6 @@ from uqcat.model.files import load_catenary, load_pantograph
 from uqcat.model.installed_catenary import InstalledCatenaryModel
 
 ROOT = Path(__file__).resolve().parents[1]
-ERRORS = {"dropper_length": 6.6e-3, "support_height": 0.02}
-#: the speeds of section 6.3 and their uplift forces F_up [N]
-UPLIFT_N = {200.0: 114.07, 250.0: 138.33, 300.0: 168.47}
 # the targets of the issue: correlation with the exact solver, and the cost ratio
 TARGETS = {"nu": 0.995, "dz_max_mm": 0.99, "f_max_n": 0.99}
 COST_RATIO = 1.0 / 8.0
@@ -53,13 +52,15 @@ def load(n_spans: int):
     return cat, load_pantograph(ROOT / "models/pantograph/benchmark.toml")
 
 
-def design(catenary, n: int, seed: int) -> np.ndarray:
-    space = error_space(catenary, ERRORS)
+def design(catenary, n: int, seed: int, scenario: str = "d") -> np.ndarray:
+    errors, mode = SCENARIOS[scenario]
+    space = error_space(catenary, errors, support_mode=mode)
     return space.from_unit(np.random.default_rng(seed).random((n, space.n_inputs)))
 
 
 def exact_side(n_spans: int, X: np.ndarray, todo: np.ndarray | None = None,
-               store: Path | None = None, speed_kmh: float = 300.0) -> dict:
+               store: Path | None = None, speed_kmh: float = 300.0,
+               scenario: str = "d") -> dict:
     """Exact trials one after the other (worker process); outputs and per-trial costs.
 
     Only the rows ``todo`` (all by default) are computed; with ``store``, every finished
@@ -69,10 +70,11 @@ def exact_side(n_spans: int, X: np.ndarray, todo: np.ndarray | None = None,
     from threadpoolctl import threadpool_limits
 
     cat, panto = load(n_spans)
-    model = InstalledCatenaryModel(cat, panto, ERRORS, speed_kmh=speed_kmh,
+    errors, mode = SCENARIOS[scenario]
+    model = InstalledCatenaryModel(cat, panto, errors, support_mode=mode, speed_kmh=speed_kmh,
                                    uplift_n=UPLIFT_N[speed_kmh], solver="offline-online")
     model.nominal_outputs()  # the nominal form-finding, shared by the trials as in a study
-    old = _read_store(store, X, speed_kmh) if store and store.exists() else None
+    old = _read_store(store, X, speed_kmh, scenario) if store and store.exists() else None
     Y, wall, cpu, done = (old if old else (np.full((len(X), len(OUTPUTS)), np.nan),
                                            np.zeros(len(X)), np.zeros(len(X)),
                                            np.zeros(len(X), dtype=bool)))
@@ -87,18 +89,19 @@ def exact_side(n_spans: int, X: np.ndarray, todo: np.ndarray | None = None,
             wall[i], cpu[i] = time.perf_counter() - t0, time.process_time() - c0
             done[i] = True
             if store:
-                np.savez(store, X=X, Y=Y, wall=wall, cpu=cpu, done=done, speed_kmh=speed_kmh)
+                np.savez(store, X=X, Y=Y, wall=wall, cpu=cpu, done=done, speed_kmh=speed_kmh,
+                         scenario=scenario)
             if (n + 1) % 10 == 0:
                 print(f"  exact: {n + 1}/{len(todo)} trials, {np.mean(wall[todo[: n + 1]]):.2f} "
                       f"s wall, {np.mean(cpu[todo[: n + 1]]):.2f} s CPU a trial", flush=True)
     return {"Y": Y, "wall": wall, "cpu": cpu, "done": done}
 
 
-def _merged_store(stores: list[Path], X: np.ndarray, speed_kmh: float):
-    """The exact trials of several stores of the same design and speed, or None."""
+def _merged_store(stores: list[Path], X: np.ndarray, speed_kmh: float, scenario: str):
+    """The exact trials of several stores of the same design, speed and scenario, or None."""
     merged = None
     for store in stores:
-        part = _read_store(store, X, speed_kmh)
+        part = _read_store(store, X, speed_kmh, scenario)
         if part is None:
             continue
         if merged is None:
@@ -110,8 +113,8 @@ def _merged_store(stores: list[Path], X: np.ndarray, speed_kmh: float):
     return merged
 
 
-def _read_store(store: Path, X: np.ndarray, speed_kmh: float):
-    """The stored exact trials of the same design and speed, or None."""
+def _read_store(store: Path, X: np.ndarray, speed_kmh: float, scenario: str):
+    """The stored exact trials of the same design, speed and scenario, or None."""
     if not store.exists():
         return None
     with np.load(store) as z:
@@ -120,12 +123,15 @@ def _read_store(store: Path, X: np.ndarray, speed_kmh: float):
         stored = float(z["speed_kmh"]) if "speed_kmh" in z.files else 300.0  # older stores
         if stored != speed_kmh:
             raise SystemExit(f"{store}: holds trials at {stored:g} km/h, not {speed_kmh:g}")
+        held = str(z["scenario"]) if "scenario" in z.files else "d"  # older stores
+        if held != scenario:
+            raise SystemExit(f"{store}: holds trials of scenario ({held}), not ({scenario})")
         return z["Y"].copy(), z["wall"].copy(), z["cpu"].copy(), z["done"].copy()
 
 
 def batched_side(n_spans: int, X: np.ndarray, *, batch_size: int, statics: str,
                  corrections: bool, element_length: float | None = None,
-                 dt: float = 1e-3, speed_kmh: float = 300.0) -> dict:
+                 dt: float = 1e-3, speed_kmh: float = 300.0, scenario: str = "d") -> dict:
     """The batched engine on the same installed catenaries (with ``element_length`` [m],
     on a mesh of its own, and a step of ``dt`` [s]); outputs and costs."""
     from threadpoolctl import threadpool_limits
@@ -136,8 +142,9 @@ def batched_side(n_spans: int, X: np.ndarray, *, batch_size: int, statics: str,
     cat, panto = load(n_spans)
     if element_length is not None:
         cat = vary(cat, element_length=element_length)
-    space = error_space(cat, ERRORS)
-    if space.names != error_space(load(n_spans)[0], ERRORS).names:
+    errors, mode = SCENARIOS[scenario]
+    space = error_space(cat, errors, support_mode=mode)
+    if space.names != error_space(load(n_spans)[0], errors, support_mode=mode).names:
         raise SystemExit(f"--element-length {element_length}: the mesh changes the error space")
     nominal_state(cat)  # the nominal form-finding, as on the exact side (not counted)
     with threadpool_limits(limits=1):
@@ -169,6 +176,9 @@ def main() -> None:
     ap.add_argument("--dt", type=float, default=1e-3, help="the batched side's time step [s]")
     ap.add_argument("--speed-kmh", type=float, default=300.0, choices=sorted(UPLIFT_N),
                     help="the train speed [km/h], with the paper's F_up at it")
+    ap.add_argument("--scenario", default="d", choices=[k for k in SCENARIOS if k != "b"],
+                    help="the errors of section 6.1 ((b) moves droppers, which the engine "
+                    "cannot)")
     ap.add_argument("--save", type=Path, default=None, help="write both samples to this .npz")
     ap.add_argument("--exact-store", type=Path, default=None, nargs="+",
                     help="keep the exact trials here (.npz); a rerun computes only the missing "
@@ -182,9 +192,10 @@ def main() -> None:
     args = ap.parse_args()
 
     cat, _ = load(args.n_spans)
-    X = design(cat, args.trials, args.seed)
+    sc = args.scenario
+    X = design(cat, args.trials, args.seed, sc)
     speed = args.speed_kmh
-    print(f"{args.trials} installed catenaries of scenario (d), {args.n_spans} spans, "
+    print(f"{args.trials} installed catenaries of scenario ({sc}), {args.n_spans} spans, "
           f"{speed:g} km/h, F_up {UPLIFT_N[speed]} N, seed {args.seed}; batched: batch "
           f"{args.batch_size}, statics {args.statics!r}, corrections "
           f"{not args.no_corrections}, elements {args.element_length or 'of the model file'} m, "
@@ -192,15 +203,15 @@ def main() -> None:
     if args.exact_only:
         if not args.exact_store:
             raise SystemExit("--exact-only needs --exact-store")
-        old = _merged_store(args.exact_store, X, speed)
+        old = _merged_store(args.exact_store, X, speed, sc)
         todo = np.arange(len(X)) if old is None else np.flatnonzero(~old[3])
         exact_side(args.n_spans, X, todo[::-1] if args.reverse else todo, args.exact_store[0],
-                   speed)
+                   speed, sc)
         return
     todo = None
     stored = None
     if args.exact_store:
-        stored = _merged_store(args.exact_store, X, speed)
+        stored = _merged_store(args.exact_store, X, speed, sc)
         if stored is not None:
             missing = np.flatnonzero(~stored[3])
             # the cost is measured in this run: a few stored trials are re-run beside the
@@ -208,10 +219,11 @@ def main() -> None:
             todo = np.unique(np.concatenate([missing, np.arange(min(args.timed, len(X)))]))
     t0 = time.perf_counter()
     with ProcessPoolExecutor(max_workers=1) as pool:
-        fut = pool.submit(exact_side, args.n_spans, X, todo, None, speed)
+        fut = pool.submit(exact_side, args.n_spans, X, todo, None, speed, sc)
         b = batched_side(args.n_spans, X, batch_size=args.batch_size, statics=args.statics,
                          corrections=not args.no_corrections,
-                         element_length=args.element_length, dt=args.dt, speed_kmh=speed)
+                         element_length=args.element_length, dt=args.dt, speed_kmh=speed,
+                         scenario=sc)
         print(f"  batched side done after {time.perf_counter() - t0:.0f} s", flush=True)
         e = fut.result()
     print(f"both sides done after {time.perf_counter() - t0:.0f} s\n")

@@ -29,6 +29,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
+from paper import SCENARIOS, UPLIFT_N
 
 from uqcat.catenary.spec import vary
 from uqcat.model.error_space import error_space
@@ -37,7 +38,7 @@ from uqcat.model.installed_catenary import InstalledCatenaryModel
 from uqcat.uq.runner import run_trials
 
 ROOT = Path(__file__).resolve().parents[1]
-ERRORS = {"dropper_length": 6.6e-3, "support_height": 0.02}
+ERRORS = SCENARIOS["d"][0]
 
 
 def build(n_spans: int) -> InstalledCatenaryModel:
@@ -45,7 +46,7 @@ def build(n_spans: int) -> InstalledCatenaryModel:
     if n_spans != cat.layout.n_spans:
         cat = vary(cat, n_spans=n_spans)
     panto = load_pantograph(ROOT / "models/pantograph/benchmark.toml")
-    return InstalledCatenaryModel(cat, panto, ERRORS, speed_kmh=300.0, uplift_n=168.47,
+    return InstalledCatenaryModel(cat, panto, ERRORS, speed_kmh=300.0, uplift_n=UPLIFT_N[300.0],
                                   solver="offline-online")
 
 

@@ -17,6 +17,8 @@ import dataclasses
 import time
 from pathlib import Path
 
+from paper import UPLIFT_N
+
 from uqcat.catenary.spec import vary
 from uqcat.model.files import load_catenary, load_pantograph
 from uqcat.model.simulation import simulate, target_mean_force
@@ -24,7 +26,6 @@ from uqcat.model.simulation import simulate, target_mean_force
 ROOT = Path(__file__).resolve().parents[1]
 TABLE3 = {"nu": 0.2589, "t_cl_percent": 0.0, "dz_max_mm": 50.22, "f_max_n": 256.24,
           "ss_max_permille": 0.0, "dss_max_permille": 0.0}
-UPLIFT = {300: 168.47, 250: 138.33, 200: 114.07}  # the paper, section 6.3
 KEYS = ("nu", "f_mean_n", "dz_max_mm", "f_max_n", "t_cl_percent", "ss_max_permille")
 
 
@@ -50,7 +51,7 @@ def main() -> None:
         print("## Nominal benchmark\n")
         print(header("speed", " target mean (Eq. 9) [N] | wall [s] |"))
         for v in (300, 250, 200):
-            r = simulate(cat, panto, speed_kmh=v, uplift_n=UPLIFT[v])
+            r = simulate(cat, panto, speed_kmh=v, uplift_n=UPLIFT_N[v])
             print(row(f"{v} km/h", r.metrics,
                       f" {target_mean_force(v):.1f} | {r.wall_s:.1f} |"))
         print(row("Table 3, 300 km/h", {**TABLE3, "f_mean_n": target_mean_force(300)}))
