@@ -168,7 +168,7 @@ def test_catenary_report_shows_every_figure(catenary_run):
     assert {f"pdf-p000-{n}" for n in ("nu", "dz_max_mm", "f_max_n")} <= names
     html = (out / "report.html").read_text()
     for text in ("Table 4", "Robust pre-sag", "Fig. 17", "Fig. 18", "Fig. 19", "provenance",
-                 "SHA-256", "offline-online"):
+                 "SHA-256", "offline-online", "element length [m]"):
         assert text in html
     assert check_page(out) == len(names)
 

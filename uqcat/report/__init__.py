@@ -156,6 +156,7 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
     if m.get("kind", "catenary") == "catenary":
         prov += [("catenary file", m.get("catenary")), ("pantograph file", m.get("pantograph")),
                  ("solver", m.get("solver")), ("time step [s]", m.get("dt_s")),
+                 ("element length [m]", m.get("element_length_m") or "as in the model file"),
                  ("spans", m.get("n_spans") or "as in the model file")]
         for key, sha in (st.get("files_sha256") or {}).items():
             prov.append((f"{key} SHA-256", sha[:16] + "…"))
