@@ -54,6 +54,11 @@ def _fmt(v: Any, digits: int = 4) -> str:
     return html.escape(str(v))
 
 
+def _count(v: float | None) -> str:
+    """A count of trials (an estimate, so a float) rounded, thousands separated: 12,056."""
+    return "—" if v is None or not math.isfinite(v) else f"{round(v):,}"
+
+
 def _table(header: Sequence[str], rows: Sequence[Sequence[Any]], *, left: int = 1) -> str:
     out = ["<table><tr>"]
     out += [f'<th class="{"l" if i < left else ""}">{html.escape(h)}</th>'
@@ -244,8 +249,8 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
                     rows.append([p["label"], F.label(n), stat, models,
                                  f"{_fmt(r['hi_only'])} ± {_fmt(r['hi_only_std_error'], 2)}",
                                  f"{_fmt(r['estimate'])} ± {_fmt(r['std_error'], 2)}",
-                                 b["n_hi"], r["equivalent_hi_trials"],
-                                 b["cost_exact_equivalents"],
+                                 b["n_hi"], _count(r["equivalent_hi_trials"]),
+                                 _count(b["cost_exact_equivalents"]),
                                  None if r["equivalent_hi_trials"] is None else
                                  r["equivalent_hi_trials"] / b["cost_exact_equivalents"]])
         body.append(_table(["point", "output", "statistic", "low-fidelity models",
