@@ -157,6 +157,9 @@ def test_the_summary_holds_estimates_with_errors(analytic):
     assert np.isfinite(cov["lambda_percent"]["estimate"])
     html = (out / "report.html").read_text(encoding="utf-8")
     assert "Multifidelity estimates" in html and "worth exact trials" in html
+    assert "These are the exact trials' alone" in html  # Table 4 says whose it is
+    worth = b["mean"]["equivalent_hi_trials"]
+    assert f">{round(worth):,}</td>" in html  # a count, not 1.2e+04
 
 
 def test_check_counts_the_allocation_as_an_upper_bound(analytic, capsys):

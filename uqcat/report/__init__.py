@@ -188,9 +188,13 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
     body.append(_table(["point", "output", "nominal", "mean", "std", "skewness",
                         "kurtosis", f"{float(level) * 100:g} % coverage", "Λ [%]", "N"],
                        rows, left=2))
+    has_mf = any("multifidelity" in p["outputs"][n] for p in points for n in names)
+    mf_note = (" These are the exact trials' alone; the estimates of the exact model from "
+               "every model's trials are under Multifidelity estimates below."
+               if has_mf else "")
     body.append('<p class="note">Coverage intervals are probabilistically '
                 f"{html.escape(st['outputs']['kind'])}; Λ = (c_max − c_min)/c_min · 100 "
-                "(Eq. 10).</p>")
+                f"(Eq. 10).{mf_note}</p>")
     labels = [p["label"] for p in points]
     body.append(figs.add(F.coverage_figure(
         labels, [p["outputs"][target]["coverage"][level] for p in points],
@@ -216,7 +220,7 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
                             "mean, all", "relative error [%]", "μ/σ", "N"], rows, left=2))
 
     # multifidelity estimates -------------------------------------------------------------
-    if any("multifidelity" in p["outputs"][n] for p in points for n in names):
+    if has_mf:
         mf_cfg = st["analysis"].get("multifidelity") or {}
         kinds = {"batched": "batched engine", "coarse": "coarse catenary"}
         described = "; ".join(
