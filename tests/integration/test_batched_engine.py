@@ -84,6 +84,35 @@ def test_a_batch_is_its_trials_one_by_one(small):
     assert np.all(engine.last_run.n_dropper_slack_steps > 0)  # the unilateral law is at work
 
 
+def test_a_trial_that_left_the_physical_range_is_flagged():
+    from uqcat.model.batched_engine import DIVERGED_M, diverged
+
+    force = np.full((5, 5), 150.0)
+    arm = np.full((3, 5), 0.05)
+    state = np.full((10, 5), 0.01)
+    force[2, 1] = np.inf  # a non-finite force
+    state[7, 2] = 3.0 * DIVERGED_M  # the catenary far from its static state
+    arm[1, 3] = 6.2  # a steady arm lifted 6 m (a diverged trial of scenario (c'))
+    state[0, 4] = -0.9 * DIVERGED_M  # large, but within the range
+    assert diverged(force, arm, state).tolist() == [False, True, True, True, False]
+
+
+def test_a_diverged_trial_has_no_outputs(small, monkeypatch):
+    import uqcat.model.batched_engine as be
+
+    cat, panto = small
+    engine = BatchedEngine.build(cat, panto, **OPERATION)
+    devs = _deviations(cat, 3, seed=4)
+    good = engine.run(devs)
+    monkeypatch.setattr(be, "diverged", lambda force, arm, state: np.arange(
+        force.shape[1]) == 1)
+    out = engine.run(devs)
+    assert engine.last_run.n_diverged == 1
+    for name in OUTPUTS:
+        assert np.isnan(out[name][1]), name  # the runner records a failed trial
+        np.testing.assert_array_equal(out[name][[0, 2]], good[name][[0, 2]], err_msg=name)
+
+
 def test_newton_statics_reach_the_installed_equilibrium(small):
     cat, panto = small
     devs = _deviations(cat, 2, seed=3)

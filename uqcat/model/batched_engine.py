@@ -102,6 +102,39 @@ DEFAULT_BATCH_SIZE = 64
 #: trials (``docs/fast.md``).
 DEFAULT_RESPONSE_RTOL = 1e-10
 
+#: A trial whose catenary moved more than this [m] from its static state, or a steady arm
+#: lifted more, has diverged: ten times the largest uplift of the benchmark's arms and
+#: contact wire under the pantograph (about 0.1 m). The operator corrections are applied
+#: explicitly (module docstring); on a steady arm tilted far from the nominal one (scenario
+#: (c'), 3 of 5,229 trials on 1.2 m and 2 ms, ``docs/reproduction.md``) that can grow
+#: without bound, and such a trial's outputs are NaN (a failed trial), not numbers.
+DIVERGED_M = 1.0
+
+
+def diverged(force: np.ndarray, arm_max: np.ndarray, state: np.ndarray) -> np.ndarray:
+    """The trials of a batch whose time loop left the physical range.
+
+    Parameters
+    ----------
+    force : ndarray, shape (n_steps + 1, B)
+        Contact force [N].
+    arm_max : ndarray, shape (n_sa, B)
+        Largest uplift of each steady arm [m].
+    state : ndarray, shape (n, B)
+        The catenary's displacements at the last step [m] (slopes: dimensionless).
+
+    Returns
+    -------
+    ndarray of bool, shape (B,)
+        True where a force or displacement is not finite, or a displacement or an arm's
+        uplift exceeds :data:`DIVERGED_M`.
+    """
+    bad = ~(np.isfinite(force).all(axis=0) & np.isfinite(state).all(axis=0))
+    with np.errstate(invalid="ignore"):
+        bad |= np.abs(state).max(axis=0, initial=0.0) > DIVERGED_M
+        bad |= np.nan_to_num(arm_max, nan=np.inf).max(axis=0, initial=-np.inf) > DIVERGED_M
+    return bad
+
 
 def _envelope_arrays(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The envelope of a band factor ``cb`` (kd + 1, n) for the sweeps.
@@ -728,6 +761,8 @@ class BatchedRun:
         Active-set iterations over every trial, static starts included.
     n_static_fallbacks : int
         Trials whose Newton static state did not converge and were solved exactly.
+    n_diverged : int
+        Trials whose time loop diverged (:func:`diverged`); their outputs are NaN.
     statics_s, dynamics_s, metrics_s, setup_s : float
         Time [s] spent on the static states, the time loops, the outputs and the engine's
         set-up.
@@ -742,6 +777,7 @@ class BatchedRun:
     n_steps: int = 0
     n_lcp_iterations: int = 0
     n_static_fallbacks: int = 0
+    n_diverged: int = 0
     statics_s: float = 0.0
     dynamics_s: float = 0.0
     metrics_s: float = 0.0
@@ -1211,6 +1247,9 @@ class BatchedEngine:
             t0 = time.perf_counter()
             for j in range(b - a):
                 i = a + j
+                if traj.diverged[j]:  # its outputs stay NaN: a failed trial
+                    info.n_diverged += 1
+                    continue
                 tr = SimpleNamespace(x=self.x, contact_force=traj.force[:, j],
                                      steady_arm_uplift=traj.arm_max[None, :, j])
                 sysm = SimpleNamespace(steady_arm_zstatic=ts.arm_z[:, j])
@@ -1239,7 +1278,8 @@ class BatchedEngine:
         SimpleNamespace
             ``force`` (n_steps + 1, B) [N], ``arm_max`` (n_sa, B) [m] (largest uplift of
             each steady arm), ``slack`` (B,) (steps with a slack dropper),
-            ``n_iterations`` (active-set iterations, static starts included).
+            ``n_iterations`` (active-set iterations, static starts included),
+            ``diverged`` (B,) (:func:`diverged`).
 
         Raises
         ------
@@ -1461,4 +1501,5 @@ class BatchedEngine:
                                    self._arm_idx, dk_arm, b_index, b_coef, dk_all, g1)
             pending = True  # the state <- Y in the next step's forward sweep
             _record(k, Y, f, sa_index, sa_mask, force, arm_max, slack)
-        return SimpleNamespace(force=force, arm_max=arm_max, slack=slack, n_iterations=n_it)
+        return SimpleNamespace(force=force, arm_max=arm_max, slack=slack, n_iterations=n_it,
+                               diverged=diverged(force, arm_max, Y[:n]))
