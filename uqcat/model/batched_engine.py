@@ -106,7 +106,7 @@ DEFAULT_RESPONSE_RTOL = 1e-10
 #: lifted more, has diverged: ten times the largest uplift of the benchmark's arms and
 #: contact wire under the pantograph (about 0.1 m). The operator corrections are applied
 #: explicitly (module docstring); on a steady arm tilted far from the nominal one (scenario
-#: (c'), 3 of 5,229 trials on 1.2 m and 2 ms, ``docs/reproduction.md``) that can grow
+#: (c'), 5 of 5,229 trials on 1.2 m and 2 ms, ``docs/reproduction.md``) that can grow
 #: without bound, and such a trial's outputs are NaN (a failed trial), not numbers.
 DIVERGED_M = 1.0
 
@@ -129,11 +129,10 @@ def diverged(force: np.ndarray, arm_max: np.ndarray, state: np.ndarray) -> np.nd
         True where a force or displacement is not finite, or a displacement or an arm's
         uplift exceeds :data:`DIVERGED_M`.
     """
-    bad = ~(np.isfinite(force).all(axis=0) & np.isfinite(state).all(axis=0))
-    with np.errstate(invalid="ignore"):
-        bad |= np.abs(state).max(axis=0, initial=0.0) > DIVERGED_M
-        bad |= np.nan_to_num(arm_max, nan=np.inf).max(axis=0, initial=-np.inf) > DIVERGED_M
-    return bad
+    finite = np.isfinite(force).all(axis=0) & np.isfinite(state).all(axis=0)
+    in_range = ((np.abs(state) <= DIVERGED_M).all(axis=0)
+                & (arm_max <= DIVERGED_M).all(axis=0))  # an arm never reached stays -inf
+    return ~(finite & in_range)
 
 
 def _envelope_arrays(cb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
