@@ -374,6 +374,47 @@ def test_check_predicts_the_allocation_of_the_reference_batched_engines(tmp_path
     assert estimate_cost(other).upper_bound
 
 
+def test_check_predicts_from_the_correlations_of_the_studys_scenario(tmp_path, capsys):
+    """A study of scenario (c) is predicted from the engines' correlations measured on (c),
+    which allocate fewer coarse trials than (d)'s; errors of no measured scenario, from
+    (d)'s, and the check says so."""
+    from uqcat.cli import main
+    from uqcat.study.cost import (
+        REFERENCE_ENGINES,
+        SCENARIO_CORRELATIONS,
+        predicted_allocation,
+        reference_scenario,
+        scenario_of,
+    )
+    from uqcat.uq.multifidelity import mfmc_ratios
+
+    mf = ("trials = 40\n[analysis.multifidelity]\npilot = 10\nmax_ratio = 50\n"
+          "[analysis.multifidelity.models.b]\nkind = \"batched\"\n"
+          "[analysis.multifidelity.models.bc]\nkind = \"batched\"\n"
+          "element_length_m = 1.2\ndt_s = 2e-3")
+    d = load_study(write(tmp_path, GOOD_CATENARY.replace("trials = 20", mf), "d.toml"))
+    c = load_study(write(tmp_path, GOOD_CATENARY.replace("trials = 20", mf).replace(
+        "dropper_length = 6.6e-3\n", ""), "c.toml"))
+    cp = load_study(write(tmp_path, GOOD_CATENARY.replace("trials = 20", mf).replace(
+        "dropper_length = 6.6e-3\n", 'support_mode = "steady_arm_only"\n'), "cp.toml"))
+    a = load_study(write(tmp_path, GOOD_CATENARY.replace("trials = 20", mf).replace(
+        "support_height = 0.02\n", ""), "a.toml"))
+    assert [scenario_of(s) for s in (d, c, cp, a)] == ["d", "c", "c'", "a"]
+    assert [reference_scenario(s) for s in (d, c, cp, a)] == ["d", "c", "c'", "d"]
+    w = [REFERENCE_ENGINES[k][0] for k in ((1.0, 1.0), (2.0, 2.0))]
+    rho_c = [SCENARIO_CORRELATIONS["c"][k] for k in ((1.0, 1.0), (2.0, 2.0))]
+    # (d)'s coarse ratio is above the cap, (c)'s below it
+    assert mfmc_ratios([REFERENCE_ENGINES[k][1] for k in ((1.0, 1.0), (2.0, 2.0))], w)[1] > 50
+    assert mfmc_ratios(rho_c, w)[1] < 50
+    sd, sc = predicted_allocation(d), predicted_allocation(c)
+    assert sd["bc"] == 50 * 40 > sc["bc"] > 10
+    assert predicted_allocation(a) == sd
+    assert main(["check", str(c.path)]) == 0
+    assert "correlations of nu (scenario (c), docs" in capsys.readouterr().out
+    assert main(["check", str(a.path)]) == 0
+    assert "(scenario (d), none measured for these errors" in capsys.readouterr().out
+
+
 def test_the_estimate_follows_the_machine(tmp_path, monkeypatch):
     """A catenary run's cost is scaled by the probe's time here against the reference's."""
     from uqcat.study import cost as cost_module

@@ -84,8 +84,13 @@ def _check(args: argparse.Namespace) -> int:
         print(f"#   each of {cost.workers} workers {cost.slowdown:g} times slower than one alone "
               "(the memory bandwidth they share)")
     if cost.predicted:
-        print("# low-fidelity runs predicted from the reference correlations of nu "
-              "(scenario (d), docs/fast.md); the pilot decides them: "
+        from ..study.cost import reference_scenario, scenario_of
+
+        ref = reference_scenario(study)
+        whose = (f"scenario ({ref})" if ref == scenario_of(study)
+                 else f"scenario ({ref}), none measured for these errors")
+        print(f"# low-fidelity runs predicted from the reference correlations of nu "
+              f"({whose}, docs/fast.md); the pilot decides them: "
               + ", ".join(f"{p} at most {n}" for p, n in cost.predicted.items()))
     print(f"# estimated time: {bound}{_duration(cost.seconds)} with {cost.workers} worker(s)")
     return EXIT_OK

@@ -16,9 +16,10 @@ from .definition import (
     runs_per_point,
 )
 
-__all__ = ["BATCHED_COST_RATIO", "PROBE_REFERENCE_S", "REFERENCE_ENGINES", "WORKER_SLOWDOWN",
-           "CostEstimate", "estimate_cost", "low_cost_ratio", "machine_factor",
-           "predicted_allocation", "runs_per_point"]
+__all__ = ["BATCHED_COST_RATIO", "PROBE_REFERENCE_S", "REFERENCE_ENGINES",
+           "SCENARIO_CORRELATIONS", "WORKER_SLOWDOWN", "CostEstimate", "estimate_cost",
+           "low_cost_ratio", "machine_factor", "predicted_allocation", "reference_scenario",
+           "runs_per_point", "scenario_of"]
 
 #: The batched engines measured side by side with the exact solver on the same 100 installed
 #: catenaries of scenario (d) (``benchmarks/lowfi_vs_exact.py``, docs/fast.md), keyed by the
@@ -27,6 +28,16 @@ __all__ = ["BATCHED_COST_RATIO", "PROBE_REFERENCE_S", "REFERENCE_ENGINES", "WORK
 #: solver's. ``uqcat check`` predicts an allocation from them; the run's pilot decides it.
 REFERENCE_ENGINES = {(1.0, 1.0): (BATCHED_COST_RATIO, 0.99906),
                      (2.0, 2.0): (0.106, 0.98859)}
+
+#: The correlation of nu of the same two engines on 100 installed catenaries of the other
+#: scenarios of section 6.1 measured side by side (``benchmarks/lowfi_vs_exact.py
+#: --scenario``, docs/fast.md, "On the other scenarios"; docs/runs/lowfi_vs_exact-c-*.txt,
+#: -cp-*.txt), keyed by the scenario's letter (:func:`scenario_of`). A study of one of them
+#: predicts its allocation from these and the cost ratios of :data:`REFERENCE_ENGINES`
+#: (measured there with the most care; the other scenarios' runs gave 0.348 to 0.351 and
+#: 0.075 to 0.096); any other study from scenario (d)'s.
+SCENARIO_CORRELATIONS = {"c": {(1.0, 1.0): 0.99442, (2.0, 2.0): 0.94897},
+                         "c'": {(1.0, 1.0): 0.99882, (2.0, 2.0): 0.97224}}
 
 #: Time of a catenary trial on each of several workers against one worker alone: two workers
 #: on the 2-core machine of :data:`PROBE_REFERENCE_S` each ran 1.02 times slower
@@ -209,14 +220,50 @@ def _engine(element_ratio: float, dt_ratio: float) -> tuple[float, float] | None
     return REFERENCE_ENGINES.get((round(element_ratio, 6), round(dt_ratio, 6)))
 
 
+def scenario_of(study: Study) -> str | None:
+    """The scenario of section 6.1 whose errors a catenary study has, or None.
+
+    ``"a"`` dropper length, ``"b"`` dropper spacing, ``"c"`` support height (messenger
+    support and steady arm together), ``"c'"`` support height on the steady arms alone,
+    ``"d"`` dropper length and support height together; by the random errors alone (their
+    standard deviations may differ from the paper's).
+    """
+    if not study.is_catenary:
+        return None
+    kinds = frozenset(study.errors.distributions)
+    common = study.errors.support_mode == "common"
+    arms = study.errors.support_mode == "steady_arm_only"
+    return {frozenset({"dropper_length"}): "a", frozenset({"dropper_spacing"}): "b",
+            frozenset({"support_height"}): "c" if common else "c'" if arms else None,
+            frozenset({"dropper_length", "support_height"}): "d" if common else None,
+            }.get(kinds)
+
+
+def reference_scenario(study: Study) -> str:
+    """The scenario whose measured correlations predict the study's allocation.
+
+    Its own where :data:`SCENARIO_CORRELATIONS` has it, else ``"d"`` (:data:`REFERENCE_ENGINES`).
+    """
+    own = scenario_of(study)
+    return own if own in SCENARIO_CORRELATIONS else "d"
+
+
 def _reference(study: Study, name: str) -> tuple[float, float] | None:
-    """(cost ratio, correlation of nu) of a batched model of :data:`REFERENCE_ENGINES`."""
+    """(cost ratio, correlation of nu) of a batched model of :data:`REFERENCE_ENGINES`.
+
+    The correlation is that of the study's scenario (:func:`reference_scenario`).
+    """
     spec = study.analysis.multifidelity["models"][name]  # type: ignore[index]
     if spec["kind"] != "batched":
         return None
     h = study.catenary_at(study.points[0]).element_length
-    return _engine((spec.get("element_length_m") or h) / h,
-                   (spec.get("dt_s") or study.model.dt_s) / study.model.dt_s)
+    key = (round((spec.get("element_length_m") or h) / h, 6),
+           round((spec.get("dt_s") or study.model.dt_s) / study.model.dt_s, 6))
+    ref = REFERENCE_ENGINES.get(key)
+    scenario = reference_scenario(study)
+    if ref is None or scenario == "d":
+        return ref
+    return ref[0], SCENARIO_CORRELATIONS[scenario][key]
 
 
 def predicted_allocation(study: Study) -> dict[str, int] | None:
@@ -224,11 +271,12 @@ def predicted_allocation(study: Study) -> dict[str, int] | None:
 
     The allocation of :func:`uqcat.uq.multifidelity.allocate`, with the study's estimator,
     exact trials and ``max_ratio``, computed on a Gaussian pilot whose correlations are those
-    of :data:`REFERENCE_ENGINES` (the low-fidelity models among themselves as if each were
-    the one above it plus independent noise, ``rho_jk = rho_k / rho_j``: 0.98952 for the two
-    batched engines, 0.98896 measured) and at their reference cost ratios. It is a
-    prediction for a study like scenario (d) with nu among ``allocate_for``; the run
-    allocates from its own pilot.
+    of :data:`REFERENCE_ENGINES`, or of :data:`SCENARIO_CORRELATIONS` for a study of one of
+    its scenarios (the low-fidelity models among themselves as if each were the one above it
+    plus independent noise, ``rho_jk = rho_k / rho_j``: 0.98952 for the two batched engines
+    in scenario (d), 0.98896 measured; 0.95429 in (c), 0.968 measured) and at their
+    reference cost ratios. It is a prediction for a study of those scenarios at 300 km/h
+    with nu among ``allocate_for``; the run allocates from its own pilot.
 
     Returns
     -------
