@@ -92,6 +92,30 @@ def test_model_setup_runs_once_per_worker_not_per_chunk(tmp_path):
     assert 1 <= len(pids) <= 2 < res.n_chunks
 
 
+class _WithoutPrepare:
+    """A model seen through the bare protocol: no ``prepare``."""
+
+    def __init__(self, model):
+        self.model = model
+        self.input_names, self.output_names = model.input_names, model.output_names
+
+    def __call__(self, X):
+        return self.model(X)
+
+
+def test_a_models_set_up_is_not_timed_as_its_trials(tmp_path):
+    """prepare() runs before a chunk's clock starts, so a worker's set-up (a batched
+    engine's build in a multifidelity pilot) is not charged to its first trials, whose
+    wall times give the cost ratios the allocation uses."""
+    model = ExpensiveSetupModel(Ishigami(), key=f"timed-{tmp_path.name}", setup_seconds=0.3)
+    res = run_trials(model, _design(40), chunk_size=10)
+    assert res.ok.all() and res.wall_s.max() < 0.01
+    bare = _WithoutPrepare(ExpensiveSetupModel(Ishigami(), key=f"bare-{tmp_path.name}",
+                                               setup_seconds=0.3))
+    res = run_trials(bare, _design(40), chunk_size=10)
+    assert res.wall_s.max() >= 0.3 / 10  # the first chunk carries the set-up
+
+
 def test_design_must_match_model_inputs():
     with pytest.raises(ValueError, match="shape"):
         run_trials(Ishigami(), np.zeros((5, 2)))

@@ -1091,6 +1091,15 @@ class BatchedEngine:
         _, k, _, _ = bar_forces(q[ad[:, :3]], q[ad[:, 3:]], p[fem.params.arms], fem.arm_ea)
         return k[:, 3:, 3:]
 
+    def prepare(self) -> None:
+        """Set up what the first :meth:`run` would: the static sensitivities.
+
+        Only for ``statics`` ``"linear"`` or ``"newton"``; the Offline stage is built with the
+        engine.
+        """
+        if self.statics != "exact":
+            self._sensitivity()
+
     def _sensitivity(self) -> StaticSensitivity:
         """First-order sensitivities of the nominal equilibrium, computed once."""
         if self._sens is None:

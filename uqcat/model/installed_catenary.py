@@ -144,6 +144,18 @@ class InstalledCatenaryModel:
         self.timings = {"static_s": t_static, "linearise_s": t_lin, **result.timings}
         return out
 
+    def prepare(self) -> None:
+        """Build this process's set-up ahead of the first trial (:mod:`uqcat.uq.protocol`).
+
+        The nominal form-finding; on the batched engine, its Offline stage and static
+        sensitivities too. Measured in a pilot of 64 trials of ``support-height-eq8``
+        (``docs/reproduction.md``), that set-up made a batched trial look 22 % dearer than
+        in the rest of the run.
+        """
+        nominal_state(self.catenary)
+        if self.solver == "batched":
+            self.engine().prepare()
+
     def engine(self) -> BatchedEngine:
         """The batched engine of this model (built once per process)."""
         from .batched_engine import BatchedEngine

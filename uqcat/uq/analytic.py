@@ -430,9 +430,13 @@ class ExpensiveSetupModel:
             _append_pid(self.log_path)
         return {"pid": os.getpid()}
 
+    def prepare(self) -> None:
+        """Build the per-process set-up ahead of the first call (:mod:`uqcat.uq.protocol`)."""
+        worker_cache((self.key, self.log_path), self._build)
+
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Outputs ``(n, n_outputs)`` of the inputs ``X (n, n_inputs)``."""
-        worker_cache((self.key, self.log_path), self._build)
+        self.prepare()
         return self.inner(X)
 
 

@@ -13,7 +13,10 @@ that large, whatever the number of workers, so that the rows evaluated together 
 last bits of a batched computation) depend on the design alone. A heavy model (a catenary mesh, its
 factorisations, the offline stage) should pickle lightly — hold its *specification* only —
 and build the expensive state lazily, once per worker process, through
-:func:`uqcat.worker_cache.worker_cache`.
+:func:`uqcat.worker_cache.worker_cache`; an optional ``prepare()`` builds it ahead of the
+first call, and the runner calls it before it starts a chunk's clock, so that the trials'
+wall times (the cost ratios a multifidelity pilot allocates by) are those of the trials, not
+of a worker's set-up.
 """
 
 from __future__ import annotations

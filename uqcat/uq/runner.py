@@ -274,7 +274,18 @@ def _call(model: Any, X: np.ndarray, m: int) -> np.ndarray:
 def _evaluate_chunk(
     model: Any, idx: np.ndarray, Xc: np.ndarray, m: int
 ) -> tuple[np.ndarray, np.ndarray, list[str | None], float, bool, int]:
-    """Evaluate one chunk in a worker: ``(idx, Y, reasons, wall_s, retried, pid)``."""
+    """Evaluate one chunk in a worker: ``(idx, Y, reasons, wall_s, retried, pid)``.
+
+    The model's ``prepare()``, where it has one, runs first and off the clock (its
+    per-process set-up, :mod:`uqcat.uq.protocol`); if it fails, the trials' own calls
+    meet the error and record it.
+    """
+    prepare = getattr(model, "prepare", None)
+    if callable(prepare):
+        try:
+            prepare()
+        except Exception:  # the rows below fail with the same error, recorded per trial
+            pass
     t0 = time.perf_counter()
     Y, reasons, retried = _evaluate_rows(model, Xc, m)
     return idx, Y, reasons, time.perf_counter() - t0, retried, os.getpid()
