@@ -97,6 +97,40 @@ def test_a_trial_that_left_the_physical_range_is_flagged():
     assert diverged(force, arm, state).tolist() == [False, True, True, True, False]
 
 
+def test_the_arm_margin_is_the_stiffness_change_against_the_mass_term():
+    """One dof: dk against 4 m / dt^2, the limit of the explicit correction's stability;
+    a block's largest generalised eigenvalue, a stiffer change in any direction counts."""
+    from uqcat.model.batched_engine import arm_margin
+
+    dt, m = 2e-3, 1.5
+    mass = np.array([np.diag([m, m, 2.0 * m]), np.eye(3) * m])
+    dk = np.zeros((2, 3, 3, 3))
+    dk[0, 2, 2, 0] = 4.0 * m / dt**2  # at the limit on the first arm's heavier dof ...
+    dk[1, 0, 0, 1] = -1e9  # ... softer: no limit ...
+    dk[1, 0, 1, 2] = dk[1, 1, 0, 2] = 0.5 * 4.0 * m / dt**2  # a coupling: +- its value
+    np.testing.assert_allclose(arm_margin(dk, mass, dt), [0.5, 0.0, 0.5], atol=1e-12)
+
+
+def test_a_trial_with_unstable_arm_corrections_has_no_outputs(small, monkeypatch):
+    """Flagged before its loop is trusted (ARM_MARGIN_LIMIT): its outputs NaN, the others
+    unchanged; the small model's trials have margins well below the limit."""
+    import uqcat.model.batched_engine as be
+
+    cat, panto = small
+    engine = BatchedEngine.build(cat, panto, **OPERATION)
+    devs = _deviations(cat, 3, seed=4)
+    good = engine.run(devs)
+    margins = engine.margins(engine.static_states(devs)[0])
+    assert engine.last_run.n_unstable == 0 and np.all(margins < 0.5 * be.ARM_MARGIN_LIMIT)
+    monkeypatch.setattr(be, "ARM_MARGIN_LIMIT", float(np.median(margins)) * (1 + 1e-9))
+    out = engine.run(devs)
+    high = margins >= be.ARM_MARGIN_LIMIT
+    assert engine.last_run.n_unstable == high.sum() == 1
+    for name in OUTPUTS:
+        assert np.isnan(out[name][high]).all(), name
+        np.testing.assert_array_equal(out[name][~high], good[name][~high], err_msg=name)
+
+
 def test_a_diverged_trial_has_no_outputs(small, monkeypatch):
     import uqcat.model.batched_engine as be
 

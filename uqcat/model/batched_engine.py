@@ -36,8 +36,9 @@ What stays per trial:
   droppers' axial stiffness ``EA / L0`` (rank one each, along the nominal direction), both
   as the difference from the nominal operator, applied as a force on the right-hand side
   (``-dK (u + beta_r v)``, stiffness and its Rayleigh damping; ``F_{n+1}`` extrapolated
-  linearly from the two previous steps, which is stable because ``dK`` is a thousandth of
-  ``K_eff`` at those dofs);
+  linearly from the two previous steps, which is stable while ``dK`` stays below the mass
+  term ``4 M / dt^2`` of the dofs it acts on: :func:`arm_margin`, and a trial beyond it
+  fails, :data:`ARM_MARGIN_LIMIT`);
 * its contact and slack-dropper problem, solved exactly with the trial's dropper stiffness
   and tensions (active set as :func:`uqcat.dynamics.lcp.solve_active_set`).
 
@@ -107,8 +108,49 @@ DEFAULT_RESPONSE_RTOL = 1e-10
 #: contact wire under the pantograph (about 0.1 m). The operator corrections are applied
 #: explicitly (module docstring); on a steady arm tilted far from the nominal one (scenario
 #: (c'), 5 of 5,229 trials on 1.2 m and 2 ms, ``docs/reproduction.md``) that can grow
-#: without bound, and such a trial's outputs are NaN (a failed trial), not numbers.
+#: without bound (:data:`ARM_MARGIN_LIMIT` says when), and such a trial's outputs are NaN (a
+#: failed trial), not numbers.
 DIVERGED_M = 1.0
+
+
+#: A trial whose steady-arm correction exceeds this margin (:func:`arm_margin`) is unstable
+#: in the engine's explicit treatment and fails without its outputs. For Newmark's average
+#: acceleration with a stiffness change ``dk`` applied explicitly (``g_{n+1}`` extrapolated
+#: linearly), one degree of freedom of mass ``m`` is stable while ``dk <= 4 m / dt^2``.
+#: Measured on the coarse engine (1.2 m, 2 ms) in scenario (c'): the margin of the five
+#: trials that diverged was 1.02 to 1.14, that of 200 others of the run at most 0.93 (0.53
+#: in the median); on the engine with 1 ms steps the same five have 0.42 to 0.47.
+ARM_MARGIN_LIMIT = 1.0
+
+
+def arm_margin(arm_dk: np.ndarray, arm_mass: np.ndarray, dt: float) -> np.ndarray:
+    """The steady-arm corrections' stability margin of each trial.
+
+    The largest generalised eigenvalue of ``(dK_a, 4 M_a / dt^2)`` over the arms ``a``,
+    ``dK_a`` the symmetric part of the arm's correction block and ``M_a`` the mass block of
+    the three dofs of the contact-wire node it holds (module docstring, :data:`ARM_MARGIN_LIMIT`).
+
+    Parameters
+    ----------
+    arm_dk : ndarray, shape (n_sa, k, k, B)
+        Each trial's correction blocks [N/m] on the ``k`` free dofs of each arm's node.
+    arm_mass : ndarray, shape (n_sa, k, k)
+        The mass blocks of those dofs [kg].
+    dt : float
+        Time step [s].
+
+    Returns
+    -------
+    ndarray, shape (B,)
+        The margin (dimensionless); the trial is unstable at :data:`ARM_MARGIN_LIMIT` or more.
+    """
+    if arm_dk.shape[0] == 0:
+        return np.zeros(arm_dk.shape[-1])
+    L = np.linalg.cholesky(4.0 / dt**2 * arm_mass)  # (n_sa, k, k)
+    Li = np.linalg.inv(L)
+    dk = np.moveaxis(arm_dk, -1, 0)  # (B, n_sa, k, k)
+    A = Li @ (0.5 * (dk + np.swapaxes(dk, -1, -2))) @ np.swapaxes(Li, -1, -2)
+    return np.linalg.eigvalsh(A)[..., -1].max(axis=1)
 
 
 def diverged(force: np.ndarray, arm_max: np.ndarray, state: np.ndarray) -> np.ndarray:
@@ -762,6 +804,9 @@ class BatchedRun:
         Trials whose Newton static state did not converge and were solved exactly.
     n_diverged : int
         Trials whose time loop diverged (:func:`diverged`); their outputs are NaN.
+    n_unstable : int
+        Trials whose steady-arm corrections were unstable (:func:`arm_margin` at least
+        :data:`ARM_MARGIN_LIMIT`); their outputs are NaN.
     statics_s, dynamics_s, metrics_s, setup_s : float
         Time [s] spent on the static states, the time loops, the outputs and the engine's
         set-up.
@@ -777,6 +822,7 @@ class BatchedRun:
     n_lcp_iterations: int = 0
     n_static_fallbacks: int = 0
     n_diverged: int = 0
+    n_unstable: int = 0
     statics_s: float = 0.0
     dynamics_s: float = 0.0
     metrics_s: float = 0.0
@@ -1056,6 +1102,12 @@ class BatchedEngine:
             return np.where(f >= 0, inv[np.maximum(f, 0)], -1)
 
         self._arm_idx = perm_of(fem.arm_dofs[:, 3:]).astype(np.int64)
+        mass = model.M.tocsr()
+        self._arm_free = [np.flatnonzero(r >= 0) for r in self._arm_idx]
+        if any(len(f) != len(self._arm_free[0]) for f in self._arm_free):  # pragma: no cover
+            raise ValueError("the steady arms' nodes have different free dofs")
+        self._arm_mass = np.array([mass[r[f]][:, r[f]].toarray()
+                                   for r, f in zip(self._arm_idx, self._arm_free, strict=True)])
         self._arm_k0 = self._arm_blocks(nom.q, nom.p)
         self._dropper_k0 = np.asarray(model.dropper_k, dtype=float)
         # force rows: uplift, head, every visited wire dof, droppers, arms
@@ -1247,6 +1299,8 @@ class BatchedEngine:
             ts, n_fb = self.static_states(deviations[a:b])
             info.statics_s += time.perf_counter() - t0
             info.n_static_fallbacks += n_fb
+            unstable = (self.margins(ts) >= ARM_MARGIN_LIMIT if self.corrections
+                        else np.zeros(b - a, dtype=bool))
             t0 = time.perf_counter()
             traj = self.integrate(ts)
             info.dynamics_s += time.perf_counter() - t0
@@ -1255,8 +1309,9 @@ class BatchedEngine:
             t0 = time.perf_counter()
             for j in range(b - a):
                 i = a + j
-                if traj.diverged[j]:  # its outputs stay NaN: a failed trial
-                    info.n_diverged += 1
+                if traj.diverged[j] or unstable[j]:  # its outputs stay NaN: a failed trial
+                    info.n_diverged += int(traj.diverged[j])
+                    info.n_unstable += int(unstable[j])
                     continue
                 tr = SimpleNamespace(x=self.x, contact_force=traj.force[:, j],
                                      steady_arm_uplift=traj.arm_max[None, :, j])
@@ -1272,6 +1327,11 @@ class BatchedEngine:
             info.metrics_s += time.perf_counter() - t0
         self.last_run = info
         return out
+
+    def margins(self, ts: TrialStatics) -> np.ndarray:
+        """Each trial's steady-arm stability margin (:func:`arm_margin`), shape (B,)."""
+        f = self._arm_free[0] if len(self._arm_free) else np.zeros(0, int)
+        return arm_margin(ts.arm_dk[:, f][:, :, f], self._arm_mass, self.dt)
 
     def integrate(self, ts: TrialStatics) -> SimpleNamespace:
         """The batched time loop from each trial's static start.
