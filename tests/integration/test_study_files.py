@@ -398,9 +398,12 @@ def test_check_predicts_from_the_correlations_of_the_studys_scenario(tmp_path, c
     cp = load_study(write(tmp_path, GOOD_CATENARY.replace("trials = 20", mf).replace(
         "dropper_length = 6.6e-3\n", 'support_mode = "steady_arm_only"\n'), "cp.toml"))
     a = load_study(write(tmp_path, GOOD_CATENARY.replace("trials = 20", mf).replace(
-        "support_height = 0.02\n", ""), "a.toml"))
-    assert [scenario_of(s) for s in (d, c, cp, a)] == ["d", "c", "c'", "a"]
-    assert [reference_scenario(s) for s in (d, c, cp, a)] == ["d", "c", "c'", "d"]
+        "support_height = 0.02\n", 'support_height = 0.02\nsupport_mode = "steady_arm_only"\n'),
+        "a.toml"))  # no scenario of section 6.1
+    dl = load_study(write(tmp_path, GOOD_CATENARY.replace("trials = 20", mf).replace(
+        "support_height = 0.02\n", ""), "dl.toml"))
+    assert [scenario_of(s) for s in (d, c, cp, dl, a)] == ["d", "c", "c'", "a", None]
+    assert [reference_scenario(s) for s in (d, c, cp, dl, a)] == ["d", "c", "c'", "a", "d"]
     w = [REFERENCE_ENGINES[k][0] for k in ((1.0, 1.0), (2.0, 2.0))]
     rho_c = [SCENARIO_CORRELATIONS["c"][k] for k in ((1.0, 1.0), (2.0, 2.0))]
     # (d)'s coarse ratio is above the cap, (c)'s below it

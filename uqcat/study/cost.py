@@ -31,12 +31,13 @@ REFERENCE_ENGINES = {(1.0, 1.0): (BATCHED_COST_RATIO, 0.99906),
 
 #: The correlation of nu of the same two engines on 100 installed catenaries of the other
 #: scenarios of section 6.1 measured side by side (``benchmarks/lowfi_vs_exact.py
-#: --scenario``, docs/fast.md, "On the other scenarios"; docs/runs/lowfi_vs_exact-c-*.txt,
-#: -cp-*.txt), keyed by the scenario's letter (:func:`scenario_of`). A study of one of them
-#: predicts its allocation from these and the cost ratios of :data:`REFERENCE_ENGINES`
-#: (measured there with the most care; the other scenarios' runs gave 0.348 to 0.351 and
-#: 0.075 to 0.096); any other study from scenario (d)'s.
-SCENARIO_CORRELATIONS = {"c": {(1.0, 1.0): 0.99442, (2.0, 2.0): 0.94897},
+#: --scenario``, docs/fast.md, "On the other scenarios"; docs/runs/lowfi_vs_exact-a-*.txt,
+#: -c-*.txt, -cp-*.txt), keyed by the scenario's letter (:func:`scenario_of`). A study of one
+#: of them predicts its allocation from these and the cost ratios of
+#: :data:`REFERENCE_ENGINES` (measured there with the most care; the other scenarios' runs
+#: gave 0.306 to 0.351 and 0.075 to 0.108); any other study from scenario (d)'s.
+SCENARIO_CORRELATIONS = {"a": {(1.0, 1.0): 0.99936, (2.0, 2.0): 0.98838},
+                         "c": {(1.0, 1.0): 0.99442, (2.0, 2.0): 0.94897},
                          "c'": {(1.0, 1.0): 0.99882, (2.0, 2.0): 0.97224}}
 
 #: Time of a catenary trial on each of several workers against one worker alone: two workers
