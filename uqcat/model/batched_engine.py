@@ -1102,12 +1102,15 @@ class BatchedEngine:
             return np.where(f >= 0, inv[np.maximum(f, 0)], -1)
 
         self._arm_idx = perm_of(fem.arm_dofs[:, 3:]).astype(np.int64)
-        mass = model.M.tocsr()
-        self._arm_free = [np.flatnonzero(r >= 0) for r in self._arm_idx]
-        if any(len(f) != len(self._arm_free[0]) for f in self._arm_free):  # pragma: no cover
+        # the free dofs of the arms' nodes (the same three, or fewer, at every arm) and their
+        # mass blocks, for the stability margin (arm_margin)
+        free_arm = self._arm_idx >= 0
+        if np.any(free_arm != free_arm[:1]):  # pragma: no cover
             raise ValueError("the steady arms' nodes have different free dofs")
-        self._arm_mass = np.array([mass[r[f]][:, r[f]].toarray()
-                                   for r, f in zip(self._arm_idx, self._arm_free, strict=True)])
+        self._arm_free = np.flatnonzero(free_arm[0]) if len(free_arm) else np.zeros(0, int)
+        mass = model.M.tocsr()
+        self._arm_mass = np.array([mass[r][:, r].toarray()
+                                   for r in self._arm_idx[:, self._arm_free]])
         self._arm_k0 = self._arm_blocks(nom.q, nom.p)
         self._dropper_k0 = np.asarray(model.dropper_k, dtype=float)
         # force rows: uplift, head, every visited wire dof, droppers, arms
@@ -1330,7 +1333,7 @@ class BatchedEngine:
 
     def margins(self, ts: TrialStatics) -> np.ndarray:
         """Each trial's steady-arm stability margin (:func:`arm_margin`), shape (B,)."""
-        f = self._arm_free[0] if len(self._arm_free) else np.zeros(0, int)
+        f = self._arm_free
         return arm_margin(ts.arm_dk[:, f][:, :, f], self._arm_mass, self.dt)
 
     def integrate(self, ts: TrialStatics) -> SimpleNamespace:

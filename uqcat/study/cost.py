@@ -216,9 +216,14 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
                         machine=machine)
 
 
+def _engine_key(element_ratio: float, dt_ratio: float) -> tuple[float, float]:
+    """The key of :data:`REFERENCE_ENGINES` for these multiples of the study's mesh and step."""
+    return round(element_ratio, 6), round(dt_ratio, 6)
+
+
 def _engine(element_ratio: float, dt_ratio: float) -> tuple[float, float] | None:
     """The entry of :data:`REFERENCE_ENGINES` for these multiples of the study's mesh and step."""
-    return REFERENCE_ENGINES.get((round(element_ratio, 6), round(dt_ratio, 6)))
+    return REFERENCE_ENGINES.get(_engine_key(element_ratio, dt_ratio))
 
 
 def scenario_of(study: Study) -> str | None:
@@ -258,13 +263,13 @@ def _reference(study: Study, name: str) -> tuple[float, float] | None:
     if spec["kind"] != "batched":
         return None
     h = study.catenary_at(study.points[0]).element_length
-    key = (round((spec.get("element_length_m") or h) / h, 6),
-           round((spec.get("dt_s") or study.model.dt_s) / study.model.dt_s, 6))
+    key = _engine_key((spec.get("element_length_m") or h) / h,
+                      (spec.get("dt_s") or study.model.dt_s) / study.model.dt_s)
     ref = REFERENCE_ENGINES.get(key)
-    scenario = reference_scenario(study)
-    if ref is None or scenario == "d":
-        return ref
-    return ref[0], SCENARIO_CORRELATIONS[scenario][key]
+    if ref is None:
+        return None
+    own = SCENARIO_CORRELATIONS.get(reference_scenario(study), {})
+    return ref[0], own.get(key, ref[1])
 
 
 def predicted_allocation(study: Study) -> dict[str, int] | None:
