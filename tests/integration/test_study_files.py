@@ -3,6 +3,7 @@ naming the file and the key path (StudyError, exit status 2 on the command line)
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -416,6 +417,16 @@ def test_check_predicts_from_the_correlations_of_the_studys_scenario(tmp_path, c
     assert "correlations of nu (scenario (c), docs" in capsys.readouterr().out
     assert main(["check", str(a.path)]) == 0
     assert "(scenario (d), none measured for these errors" in capsys.readouterr().out
+    # the estimate carries both, and so does the check's JSON
+    for study, pair in ((c, ("c", "c")), (a, (None, "d"))):
+        cost = estimate_cost(study)
+        assert (cost.scenario, cost.reference_scenario) == pair
+        assert main(["check", str(study.path), "--json"]) == 0
+        out = json.loads(capsys.readouterr().out)
+        assert (out["scenario"], out["reference_scenario"]) == pair
+    # nothing predicted, no reference
+    assert estimate_cost(load_study(write(tmp_path, GOOD_CATENARY, "n.toml"))
+                         ).reference_scenario is None
 
 
 def test_the_estimate_follows_the_machine(tmp_path, monkeypatch):

@@ -67,7 +67,8 @@ def _check(args: argparse.Namespace) -> int:
                           "estimated_s": cost.seconds, "upper_bound": cost.upper_bound,
                           "weights": cost.weights, "slowdown": cost.slowdown,
                           "machine_factor": cost.machine,
-                          "predicted_at_most": cost.predicted}))
+                          "predicted_at_most": cost.predicted, "scenario": cost.scenario,
+                          "reference_scenario": cost.reference_scenario}))
         return EXIT_OK
     print(f"# {study.path}: valid")
     print(_toml(study.resolved()))
@@ -84,10 +85,8 @@ def _check(args: argparse.Namespace) -> int:
         print(f"#   each of {cost.workers} workers {cost.slowdown:g} times slower than one alone "
               "(the memory bandwidth they share)")
     if cost.predicted:
-        from ..study.cost import reference_scenario, scenario_of
-
-        ref = reference_scenario(study)
-        whose = (f"scenario ({ref})" if ref == scenario_of(study)
+        ref = cost.reference_scenario
+        whose = (f"scenario ({ref})" if ref == cost.scenario
                  else f"scenario ({ref}), none measured for these errors")
         print(f"# low-fidelity runs predicted from the reference correlations of nu "
               f"({whose}, docs/fast.md); the pilot decides them: "

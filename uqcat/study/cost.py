@@ -117,6 +117,11 @@ class CostEstimate:
     slowdown: float = 1.0
     #: the low-fidelity parts whose runs are a predicted allocation, with their upper bounds
     predicted: dict[str, int] = field(default_factory=dict)
+    #: the study's scenario of section 6.1 (:func:`scenario_of`), None for other errors
+    scenario: str | None = None
+    #: the scenario whose measured correlations predict the allocation
+    #: (:func:`reference_scenario`), None when nothing is predicted
+    reference_scenario: str | None = None
 
     @property
     def seconds(self) -> float:
@@ -213,7 +218,8 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
     return CostEstimate(runs=runs, runs_by_part=runs_by_part, seconds_per_run=per,
                         per_run_source=source, workers=workers, upper_bound=upper,
                         weights=weights, slowdown=slowdown, predicted=predicted,
-                        machine=machine)
+                        machine=machine, scenario=scenario_of(study),
+                        reference_scenario=reference_scenario(study) if predicted else None)
 
 
 def _engine_key(element_ratio: float, dt_ratio: float) -> tuple[float, float]:
