@@ -429,6 +429,28 @@ def test_check_predicts_from_the_correlations_of_the_studys_scenario(tmp_path, c
                          ).reference_scenario is None
 
 
+def test_a_catenary_runs_chunks_of_minutes_not_hours(tmp_path):
+    """Without a chunk_size, a catenary study's chunks stay within CHUNK_SECONDS of a
+    worker's time by the cost estimate (exact and low-fidelity parts by their weights); an
+    analytic study keeps the runner's default."""
+    from uqcat.study.cost import estimate_cost
+    from uqcat.study.execution import CHUNK_SECONDS, max_chunk_sizes
+
+    text = GOOD_CATENARY.replace("trials = 20", "trials = 3000\n"
+                                 "[analysis.multifidelity]\n"
+                                 "[analysis.multifidelity.models.c]\nkind = \"coarse\"\n"
+                                 "element_length_m = 1.2\ndt_s = 2e-3")
+    study = load_study(write(tmp_path, text))
+    caps = max_chunk_sizes(study, 2)
+    cost = estimate_cost(study, workers=2)
+    per = cost.seconds_per_run * cost.slowdown
+    assert 10 < caps["mc"] < 3000 / 16  # the runner's default would be 188
+    assert caps["mc"] * per <= CHUNK_SECONDS < (caps["mc"] + 1) * per
+    assert caps["mflo-c"] * per * cost.weights["mflo-c"] <= CHUNK_SECONDS
+    assert caps["mflo-c"] > caps["mc"]
+    assert max_chunk_sizes(load_study(write(tmp_path, GOOD_ANALYTIC, "a.toml")), 2) == {}
+
+
 def test_the_estimate_follows_the_machine(tmp_path, monkeypatch):
     """A catenary run's cost is scaled by the probe's time here against the reference's."""
     from uqcat.study import cost as cost_module

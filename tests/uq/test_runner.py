@@ -44,6 +44,18 @@ def test_outputs_match_direct_evaluation_and_counters():
     assert res.ok.all() and np.all(res.wall_s >= 0)
 
 
+def test_max_chunk_size_bounds_the_default_chunks_only():
+    """A caller's bound on the default chunk size (long trials: the work an interruption
+    loses) splits the design further; a given chunk size or a model's own wins over it."""
+    model = Ishigami()
+    X = _design(100)
+    assert run_trials(model, X, workers=2).n_chunks == 15  # the default, 7 trials each
+    bounded = run_trials(model, X, workers=2, max_chunk_size=3)
+    assert bounded.n_chunks == 34 and np.array_equal(bounded.Y, model(X))
+    assert run_trials(model, X, chunk_size=30, max_chunk_size=3).n_chunks == 4
+    assert run_trials(model, X, max_chunk_size=1000).n_chunks == 8  # above the default, 13
+
+
 def test_raising_trials_are_isolated_row_by_row():
     model = FaultyModel(Ishigami(), input_index=0, threshold=2.0, mode="raise")
     X = _design(200)

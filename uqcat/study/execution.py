@@ -33,6 +33,12 @@ class StudyRun:
 
 LOCK_NAME = ".uqcat.lock"
 
+#: The longest a worker's chunk of catenary trials should take when the study sets no
+#: ``chunk_size`` [s]. An interrupted leg loses its unfinished chunks, one per worker; the
+#: runner's default of about 8 chunks a worker made chunks of 188 exact trials of scenario
+#: (b) (29 min each) in a run of 3,000.
+CHUNK_SECONDS = 300.0
+
 
 class FolderLock:
     """An exclusive lock on a results folder, held while a run writes there.
@@ -343,6 +349,23 @@ def _spectra(study: Study, point: Point, model: Any, X: np.ndarray, n_trials: in
         "filter_hz": 20.0}}
 
 
+def max_chunk_sizes(study: Study, workers: int) -> dict[str, int]:
+    """Per part, the most trials of a chunk whose estimated time stays within CHUNK_SECONDS.
+
+    From :func:`~uqcat.study.cost.estimate_cost` (the documented cost of a trial on this
+    machine, each part's weight); catenary studies only, whose trials take seconds: empty
+    otherwise.
+    """
+    if not study.is_catenary:
+        return {}
+    from .cost import estimate_cost
+
+    cost = estimate_cost(study, workers=workers)
+    per = cost.seconds_per_run * cost.slowdown
+    return {part: max(1, int(CHUNK_SECONDS // (per * cost.weights.get(part, 1.0))))
+            for part in cost.runs_by_part}
+
+
 def run_study(
     study: Study,
     out: str | os.PathLike[str] | None = None,
@@ -415,6 +438,7 @@ def _run_locked(study: Study, out_dir: Path, run_trials: Callable[..., Any],
     except ValueError:  # not the main thread
         previous = None
     try:
+        caps = {} if ex["chunk_size"] else max_chunk_sizes(study, workers)
         for point in study.points:
             model = study.build_model(point)
             parts = [p for p in runs_per_point(study) if p not in ("nominal", "spectra")]
@@ -430,7 +454,8 @@ def _run_locked(study: Study, out_dir: Path, run_trials: Callable[..., Any],
                     say(f"point {point.index + 1}/{len(study.points)} ({point.label()}): {part}")
                     common = dict(workers=workers, backend=backend, scheduler=scheduler,
                                   chunk_size=chunk_size or ex["chunk_size"], ledger=led,
-                                  resume=True, progress=progress)
+                                  resume=True, progress=progress,
+                                  max_chunk_size=caps.get(part))
                     plan = None
                     if part == "sequential":
                         _run_sequential(study, model, run_trials, common)

@@ -451,6 +451,7 @@ def run_trials(
     ledger: Ledger | str | os.PathLike[str] | None = None,
     resume: bool = True,
     progress: bool = False,
+    max_chunk_size: int | None = None,
 ) -> TrialResults:
     """Evaluate ``model`` on every row of ``X``.
 
@@ -480,6 +481,10 @@ def run_trials(
         error.
     progress : bool
         Show a tqdm progress bar (done/total, rate, time left) on stderr.
+    max_chunk_size : int, optional
+        An upper bound on the default chunk size (not on ``chunk_size`` or a model's
+        ``preferred_chunk_size``): the work an interrupted run loses is the unfinished chunks,
+        one per worker, so a caller that knows its trials are long bounds their time.
 
     Returns
     -------
@@ -541,7 +546,8 @@ def run_trials(
         # computed together, and so the outputs' last bits, depend on the design alone
         preferred = int(getattr(model, "preferred_chunk_size", None) or 1)
         size = chunk_size or (preferred if preferred > 1
-                              else default_chunk_size(todo.size, workers))
+                              else min(default_chunk_size(todo.size, workers),
+                                       max_chunk_size or todo.size or 1))
         if size < 1:
             raise ValueError(f"chunk_size must be >= 1, got {chunk_size}")
         chunks = [todo[i : i + size] for i in range(0, todo.size, size)]
