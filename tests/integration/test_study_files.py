@@ -470,6 +470,24 @@ def test_the_estimate_follows_the_machine(tmp_path, monkeypatch):
     assert estimate_cost(ish).machine == 1.0
 
 
+def test_a_trial_with_moved_droppers_costs_its_own_mesh(tmp_path, monkeypatch):
+    """Dropper spacing errors add SPACING_SECONDS (scaled by spans and elements, and by the
+    machine) to an exact run, whose mesh and form-finding are its own."""
+    from uqcat.study import cost as cost_module
+
+    monkeypatch.setattr(cost_module, "machine_factor", lambda: 2.0)
+    base = estimate_cost(load_study(write(tmp_path, GOOD_CATENARY)), workers=1)
+    moved = load_study(write(tmp_path, GOOD_CATENARY.replace(
+        "dropper_length = 6.6e-3", "dropper_length = 6.6e-3\ndropper_spacing = 0.02"), "b.toml"))
+    cost = estimate_cost(moved, workers=1)
+    cat = moved.catenary_at(moved.points[0])
+    extra = (cost_module.SPACING_SECONDS * cat.layout.n_spans / 20 * 0.6 / cat.element_length
+             * 2.0)
+    assert cost.seconds_per_run == pytest.approx(base.seconds_per_run + extra)
+    assert "own mesh and form-finding" in cost.per_run_source
+    assert "own mesh" not in base.per_run_source
+
+
 def test_the_probe_times_a_banded_solve():
     from uqcat.study.cost import probe_seconds
 

@@ -17,7 +17,8 @@ from .definition import (
 )
 
 __all__ = ["BATCHED_COST_RATIO", "PROBE_REFERENCE_S", "REFERENCE_ENGINES",
-           "SCENARIO_CORRELATIONS", "WORKER_SLOWDOWN", "CostEstimate", "estimate_cost",
+           "SCENARIO_CORRELATIONS", "SPACING_SECONDS", "WORKER_SLOWDOWN", "CostEstimate",
+           "estimate_cost",
            "low_cost_ratio", "machine_factor", "predicted_allocation", "reference_scenario",
            "runs_per_point", "scenario_of"]
 
@@ -39,6 +40,14 @@ REFERENCE_ENGINES = {(1.0, 1.0): (BATCHED_COST_RATIO, 0.99906),
 SCENARIO_CORRELATIONS = {"a": {(1.0, 1.0): 0.99936, (2.0, 2.0): 0.98838},
                          "c": {(1.0, 1.0): 0.99442, (2.0, 2.0): 0.94897},
                          "c'": {(1.0, 1.0): 0.99882, (2.0, 2.0): 0.97224}}
+
+#: Extra time of an exact trial with dropper spacing errors on the 20-span benchmark with 0.6
+#: m elements, at the speed of :data:`PROBE_REFERENCE_S` [s]: its own mesh and form-finding
+#: (the other errors start from the nominal catenary's). 24 exact trials of scenario (b) took
+#: 9.15 s each on two workers where the estimate without it was 7.18 s (7.04 s times
+#: :data:`WORKER_SLOWDOWN`) at a machine factor of 1.03 (docs/fast.md, the exact solver on
+#: coarser meshes in scenario (b)). Scaled with the number of spans and of elements.
+SPACING_SECONDS = 1.91
 
 #: Time of a catenary trial on each of several workers against one worker alone: two workers
 #: on the 2-core machine of :data:`PROBE_REFERENCE_S` each ran 1.02 times slower
@@ -160,19 +169,25 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
         engine = _engine(h / ref["element_length_m"], study.model.dt_s / ref["dt_s"])
         scale = (n_spans / ref["n_spans"]) ** 1.5 * (ref["speed_kmh"] / speed)
         mesh = (ref["dt_s"] / study.model.dt_s) * (ref["element_length_m"] / h)
-        exact = SOLVER_SECONDS["offline-online"] * scale * mesh  # an exact run of this model
+        # a trial's own mesh and form-finding (the batched engines refuse moved droppers)
+        spacing = (SPACING_SECONDS * n_spans / ref["n_spans"] * ref["element_length_m"] / h
+                   if "dropper_spacing" in study.errors.distributions else 0.0)
+        exact = SOLVER_SECONDS["offline-online"] * scale * mesh + spacing  # an exact run
         if study.model.solver == "batched" and engine is not None:
             base = SOLVER_SECONDS["offline-online"] * engine[0]  # measured on this mesh
             per = base * scale
         else:
             base = SOLVER_SECONDS[study.model.solver]
-            per = base * scale * mesh
+            per = base * scale * mesh + spacing
         machine = machine_factor()
         per, exact = per * machine, exact * machine
         source = (f"{base:.3g} s per run of the 20-span benchmark with the "
                   f"{study.model.solver} solver on {h:g} m elements and a "
                   f"{study.model.dt_s * 1e3:g} ms step where it was measured, scaled to "
-                  f"{n_spans} spans and {speed:g} km/h and by {machine:.2f} for this machine "
+                  f"{n_spans} spans and {speed:g} km/h"
+                  + (f", plus {spacing:.3g} s for the trial's own mesh and form-finding (dropper "
+                     "spacing errors)" if spacing else "")
+                  + f", and by {machine:.2f} for this machine "
                   f"(a banded solve of the benchmark's size takes "
                   f"{machine * PROBE_REFERENCE_S * 1e3:.3g} ms here, "
                   f"{PROBE_REFERENCE_S * 1e3:.3g} ms there)")
