@@ -203,7 +203,9 @@ def test_the_worth_compares_like_with_like():
     theta = np.array([np.std(np.delete(y, i), ddof=1) for i in range(30)])
     jack = math.sqrt(29 / 30 * np.sum((theta - theta.mean()) ** 2))
     assert r.hi_only_std_error == pytest.approx(jack, rel=1e-12)
-    assert r.equivalent_hi_trials == pytest.approx(30 * (jack / r.std_error) ** 2, rel=1e-12)
+    # the worth's yardstick is the error of 30 exact trials from all trials' moments
+    assert r.equivalent_hi_trials == pytest.approx(
+        30 * (r.reference_std_error / r.std_error) ** 2, rel=1e-12)
     # the variance of the std of 30 standard normal draws, 1 - c4(30)^2
     n = 30
     c4 = math.sqrt(2 / (n - 1)) * math.exp(math.lgamma(n / 2) - math.lgamma((n - 1) / 2))
@@ -220,6 +222,42 @@ def test_the_worth_compares_like_with_like():
     # for a mean the two are the same
     m = {e: mf_estimate(ys, error=e).hi_only_std_error for e in se2}
     assert m["jackknife"] == pytest.approx(m["analytic"], rel=1e-12)
+
+
+@pytest.mark.parametrize("population", ["normal", "heavy"])
+def test_the_worth_is_measured_against_all_trials_moments(population):
+    """The error of the plain estimate of 30 exact trials, which a worth divides by, from
+    the multifidelity estimates of the variance and the fourth moment: as large on average
+    as the spread of the 30 trials' own std (normal: 1 - c4^2; heavy-tailed, Student's t
+    with 10 degrees of freedom, kurtosis 4 as nu's over 100 catenaries of scenario (d):
+    measured over the draws) and far steadier from draw to draw than their own jackknife,
+    whose fourth moment rests on 30 values. (With 6 degrees of freedom, an infinite eighth
+    moment, the delta method's error of a std of 30 comes out a third large, docs/uq.md.)"""
+    rng = np.random.default_rng(5)
+    n, draws = 30, 400
+
+    def draw(size):
+        return (rng.standard_normal(size) if population == "normal"
+                else rng.standard_t(10, size) / math.sqrt(1.25))
+
+    ref, jack, hi = [], [], []
+    for _ in range(draws):
+        y = draw(n)
+        lo = np.concatenate([y + 0.2 * draw(n), draw(600)])
+        r = mf_estimate([y, lo], statistic="std")
+        ref.append(r.reference_std_error)
+        jack.append(r.hi_only_std_error)
+        hi.append(r.hi_only)
+    ref, jack = np.array(ref), np.array(jack)
+    if population == "normal":
+        c4 = math.sqrt(2 / (n - 1)) * math.exp(math.lgamma(n / 2) - math.lgamma((n - 1) / 2))
+        truth = 1.0 - c4**2
+    else:
+        truth = np.var(hi, ddof=1)
+    assert abs(np.mean(ref**2) / truth - 1.0) < 0.1
+    # measured: 0.95 and 0.97 of the truth; coefficients of variation 0.21 against 0.48
+    # (normal), 0.34 against 0.94 (heavy)
+    assert np.std(ref**2) / np.mean(ref**2) < 0.6 * np.std(jack**2) / np.mean(jack**2)
 
 
 def test_probability_and_quantiles():

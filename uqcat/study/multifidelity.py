@@ -634,7 +634,7 @@ def _pick(r: Any) -> dict[str, Any]:
     return {"estimate": r.estimate, "std_error": r.std_error, "interval": list(r.interval),
             "hi_only": r.hi_only, "hi_only_std_error": r.hi_only_std_error,
             "weights": list(r.weights), "equivalent_hi_trials": r.equivalent_hi_trials,
-            "method": r.method}
+            "reference_std_error": r.reference_std_error, "method": r.method}
 
 
 def summarize_point(hi: Any, lows: Mapping[str, Any], names: Sequence[str],

@@ -192,11 +192,19 @@ class MultifidelityResult(ResultMixin):
         ``n[0]`` pairs.
     equivalent_hi_trials : float
         High-fidelity trials whose plain estimate has the same standard error,
-        ``n[0] (hi_only_std_error / std_error)^2``.
+        ``n[0] (reference_std_error / std_error)^2``.
     method : {"jackknife", "analytic", "bootstrap", "exact-only"}
         How ``std_error`` was obtained.
     parameter : float
         The quantile's probability or the probability's threshold (NaN otherwise).
+    reference_std_error : float
+        The standard error of the plain estimate from ``n[0]`` high-fidelity outputs, the
+        yardstick of ``equivalent_hi_trials``. For a mean, variance, standard deviation or
+        probability, from the multifidelity estimates of the output's moments (its variance
+        and, for a variance or standard deviation, its fourth central moment; every model's
+        trials inform them): ``hi_only_std_error`` estimates the same error from the ``n[0]``
+        outputs alone, whose fourth moment 30 trials give poorly (``docs/uq.md``). For a
+        quantile, ``hi_only_std_error``, the bootstrap's.
     """
 
     statistic: str
@@ -213,6 +221,7 @@ class MultifidelityResult(ResultMixin):
     equivalent_hi_trials: float
     method: str
     parameter: float = math.nan
+    reference_std_error: float = math.nan
 
 
 def _rho(arrays: list[np.ndarray], n0: int) -> tuple[float, ...]:
@@ -284,6 +293,32 @@ def _jackknife(arrays: list[np.ndarray], fn: Callable[[list[np.ndarray]], float]
     return float(math.sqrt((n0 - 1) / n0 * np.sum((theta - theta.mean()) ** 2)))
 
 
+def _reference_error(arrays: list[np.ndarray], estimator: str, kind: str, variance: float,
+                     fallback: float) -> float:
+    """Standard error of the plain estimate of ``n_0`` high-fidelity outputs, from moments.
+
+    ``variance`` is the multifidelity estimate of the output's variance; for ``kind``
+    ``"mean"`` the error is ``sqrt(variance / n_0)``. For ``"variance"`` it is that of the
+    unbiased sample variance, ``sqrt(mu4 / n_0 - sigma^4 (n_0 - 3) / (n_0 (n_0 - 1)))``, with
+    ``mu4`` the multifidelity estimate of the mean of ``(y - c)^4``: the high-fidelity
+    outputs centred on the multifidelity estimate of their mean, each low-fidelity model's on
+    the mean of all its outputs (centred on the mean of 30 outputs, the fourth moment comes
+    out about 4 / n_0 short). ``fallback`` (the exact trials' own error) where the moments
+    are not positive or not consistent (a kurtosis below 1).
+    """
+    n0 = arrays[0].size
+    if not variance > 0:
+        return fallback
+    if kind == "mean":
+        return math.sqrt(variance / n0)
+    centre = [_linear_core(arrays, estimator, "mean")[0]] + [a.mean() for a in arrays[1:]]
+    fourth = [(a - c) ** 4 for a, c in zip(arrays, centre, strict=True)]
+    mu4 = _linear_core(fourth, estimator, "mean")[0]
+    if not mu4 > variance**2:
+        return fallback
+    return math.sqrt(mu4 / n0 - variance**2 * (n0 - 3) / (n0 * (n0 - 1)))
+
+
 def mf_estimate(
     ys: Sequence[np.ndarray],
     *,
@@ -346,18 +381,22 @@ def mf_estimate(
             from uqcat.uq.montecarlo import exceedance
 
             e = exceedance(arrays[0], 0.5, confidence=level)
+            se = (e.high - e.low) / (2.0 * z_value(1.0 - level))
             return MultifidelityResult(
                 statistic=statistic, estimator=estimator, estimate=e.probability,
-                std_error=(e.high - e.low) / (2.0 * z_value(1.0 - level)),
+                std_error=se, reference_std_error=se,
                 interval=(e.low, e.high), level=level, hi_only=e.probability,
                 hi_only_std_error=0.0, weights=tuple(0.0 for _ in weights),
                 n=tuple(int(m) for m in n), rho=rho, equivalent_hi_trials=float(n0),
                 method="exact-only", parameter=float(threshold))
         est = min(max(est, 0.0), 1.0)
+    variance = est if kind == "variance" else _linear_core(arrays, estimator, "variance")[0]
+    se_ref = _reference_error(arrays, estimator, kind, variance, se_hi)
     if statistic == "std":
         est, hi_only = math.sqrt(max(est, 0.0)), math.sqrt(hi_only)
         se = se / (2.0 * est) if est > 0 else math.inf
         se_hi = se_hi / (2.0 * hi_only) if hi_only > 0 else math.inf
+        se_ref = se_ref / (2.0 * est) if est > 0 else math.inf
     if error == "jackknife":
         def fn(reduced: list[np.ndarray]) -> float:
             e = _linear_core(reduced, estimator, kind)[0]
@@ -377,13 +416,14 @@ def mf_estimate(
     low, high = est - half, est + half
     if statistic == "probability":
         low, high = max(low, 0.0), min(high, 1.0)
-    equivalent = n0 * (se_hi / se) ** 2 if se > 0 else math.inf
+    equivalent = n0 * (se_ref / se) ** 2 if se > 0 else math.inf
     return MultifidelityResult(
         statistic=statistic, estimator=estimator, estimate=float(est), std_error=float(se),
         interval=(float(low), float(high)), level=level, hi_only=float(hi_only),
         hi_only_std_error=float(se_hi), weights=tuple(float(w) for w in weights),
         n=tuple(int(m) for m in n), rho=rho, equivalent_hi_trials=float(equivalent),
-        method=error, parameter=float(threshold) if statistic == "probability" else math.nan)
+        method=error, parameter=float(threshold) if statistic == "probability" else math.nan,
+        reference_std_error=float(se_ref))
 
 
 def _blocks(n: np.ndarray) -> list[tuple[int, int]]:
@@ -482,7 +522,7 @@ def mf_quantiles(
             hi_only_std_error=se_hi, weights=tuple(float(w) for w in weights),
             n=tuple(int(m) for m in n), rho=rho,
             equivalent_hi_trials=float(n0 * (se_hi / se) ** 2) if se > 0 else math.inf,
-            method="bootstrap", parameter=float(pi)))
+            method="bootstrap", parameter=float(pi), reference_std_error=se_hi))
         reps.append(rep)
     return results, np.column_stack(reps)
 
