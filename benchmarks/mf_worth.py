@@ -55,32 +55,43 @@ def main() -> None:
           f"{len(P)} triples of nu (correlations {np.corrcoef(P.T)[0, 1]:.5f}, "
           f"{np.corrcoef(P.T)[0, 2]:.5f}); trials {n0}, {n1}, {n2}; cost {cost:.1f} exact "
           f"trials; {args.draws} draws")
-    for stat in ("mean", "std"):
-        est, hi, se, se_hi, se_plug = [], [], [], [], []
-        for _ in range(args.draws):
-            if args.gauss:
-                Z = rng.standard_normal((n2, 3)) @ L.T
-            else:
-                Z = P[rng.integers(0, len(P), n2)]
-            ys = [Z[:n0, 0], Z[:n1, 1], Z[:n2, 2]]
+    stats = ("mean", "std")
+    rows: dict[str, list[list[float]]] = {stat: [] for stat in stats}
+    for _ in range(args.draws):  # one draw of the run for both statistics
+        if args.gauss:
+            Z = rng.standard_normal((n2, 3)) @ L.T
+        else:
+            Z = P[rng.integers(0, len(P), n2)]
+        ys = [Z[:n0, 0], Z[:n1, 1], Z[:n2, 2]]
+        for stat in stats:
             r = mf_estimate(ys, statistic=stat)
-            est.append(r.estimate)
-            hi.append(r.hi_only)
-            se.append(r.std_error)
-            se_hi.append(r.hi_only_std_error)
-            se_plug.append(mf_estimate(ys, statistic=stat, error="analytic").hi_only_std_error)
-        est, hi, se, se_hi, se_plug = map(np.array, (est, hi, se, se_hi, se_plug))
+            plug = mf_estimate(ys, statistic=stat, error="analytic").hi_only_std_error
+            rows[stat].append([r.estimate, r.hi_only, r.std_error, r.hi_only_std_error, plug,
+                               r.reference_std_error])
+    at_least: dict[str, dict[str, np.ndarray]] = {"reported": {}, "exact trials' own": {}}
+    for stat in stats:
+        est, hi, se, se_hi, se_plug, se_ref = np.array(rows[stat]).T
         real = n0 * (hi.std(ddof=1) / est.std(ddof=1)) ** 2 / cost
-        reported = n0 * (se_hi / se) ** 2 / cost
-        q1, q3 = np.percentile(reported, [25, 75])
-        print(f"{stat}: real worth {real:.2f} exact trials per exact trial of cost; reported "
-              f"(median) {np.median(reported):.2f}, with the plug-in error "
-              f"of the exact trials {np.median(n0 * (se_plug / se) ** 2) / cost:.2f}")
-        print(f"  reported: quartiles {q1:.2f} and {q3:.2f}; at least {args.at_least:g} in "
-              f"{100 * np.mean(reported >= args.at_least):.0f} % of the runs")
+        worth = {"reported": n0 * (se_ref / se) ** 2 / cost,
+                 "exact trials' own": n0 * (se_hi / se) ** 2 / cost}
+        print(f"{stat}: real worth {real:.2f} exact trials per exact trial of cost")
+        for name, w in worth.items():
+            at_least[name][stat] = w >= args.at_least
+            q1, q3 = np.percentile(w, [25, 75])
+            print(f"  {name + ' error' if name != 'reported' else 'reported (the moments of '}"
+                  f"{'all trials)' if name == 'reported' else ''}: median {np.median(w):.2f}, "
+                  f"quartiles {q1:.2f} and {q3:.2f}; at least {args.at_least:g} in "
+                  f"{100 * np.mean(at_least[name][stat]):.0f} % of the runs")
+        print(f"  with the plug-in error of the exact trials: median "
+              f"{np.median(n0 * (se_plug / se) ** 2) / cost:.2f}")
         print(f"  spread of the estimates: multifidelity {est.std(ddof=1):.3e}, exact trials "
               f"alone {hi.std(ddof=1):.3e}; mean standard errors: multifidelity {se.mean():.3e}, "
-              f"exact trials' jackknife {se_hi.mean():.3e}, plug-in {se_plug.mean():.3e}")
+              f"the exact trials' from all trials' moments {se_ref.mean():.3e}, from their own "
+              f"jackknife {se_hi.mean():.3e}, plug-in {se_plug.mean():.3e}")
+    for name, flags in at_least.items():
+        both = np.logical_and(*flags.values())
+        print(f"both at least {args.at_least:g} in the same run ({name}): "
+              f"{100 * np.mean(both):.0f} % of the runs")
 
 
 if __name__ == "__main__":
