@@ -249,3 +249,24 @@ def test_a_pilot_within_one_batch_goes_out_in_two_chunks():
     assert pilot_chunk_size(batched, 100) is None  # two batches already
     assert pilot_chunk_size(SimpleNamespace(), 64) is None  # a model of one row per call
     assert pilot_chunk_size(SimpleNamespace(preferred_chunk_size=None), 64) is None
+
+
+def test_a_batched_models_allocation_fills_its_last_batch():
+    """The trials after the pilot go out in whole batches (a partial one costs about as
+    much), up to the allocation's cap; a model of one row per call keeps its allocation."""
+    from pathlib import Path
+
+    from uqcat.study import load_study, with_trials
+    from uqcat.study.cost import predicted_allocation
+    from uqcat.study.multifidelity import fill_batches
+
+    assert fill_batches(121, 30, 64, 1500) == 158  # 30 + 64 + 64
+    assert fill_batches(158, 30, 64, 1500) == 158
+    assert fill_batches(1499, 30, 64, 1500) == 1500  # 1502 would pass the cap
+    assert fill_batches(1600, 30, 64, 1500) == 1600  # never fewer than allocated
+    assert fill_batches(30, 30, 64, 1500) == 30  # the pilot alone
+    assert fill_batches(121, 30, None, 1500) == fill_batches(121, 30, 1, 1500) == 121
+    root = Path(__file__).resolve().parents[2]
+    study = load_study(root / "studies" / "combined-multifidelity.toml")
+    sizes = predicted_allocation(with_trials(study, 30))
+    assert (sizes["batched"] - 30) % 64 == 0 and sizes["batched-coarse"] == 1500

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import functools
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -311,8 +312,9 @@ def predicted_allocation(study: Study) -> dict[str, int] | None:
         Trials by model name (fixed trials as given), or None when a model has no reference
         (not a batched engine of :data:`REFERENCE_ENGINES`).
     """
+    from ..model.batched_engine import DEFAULT_BATCH_SIZE
     from ..uq.multifidelity import allocate
-    from .multifidelity import model_names
+    from .multifidelity import fill_batches, model_names
 
     mf = study.analysis.multifidelity
     if mf is None or study.analysis.method != "monte_carlo":
@@ -335,7 +337,9 @@ def predicted_allocation(study: Study) -> dict[str, int] | None:
     for k, name in enumerate(names):
         fixed = mf["models"][name]["trials"]
         out[name] = (int(fixed) if fixed is not None
-                     else int(alloc.n[k + 1]) if alloc.used[k] else pilot)
+                     else fill_batches(int(alloc.n[k + 1]), pilot, DEFAULT_BATCH_SIZE,
+                                       math.ceil(mf["max_ratio"] * n0)) if alloc.used[k]
+                     else pilot)
     return out
 
 

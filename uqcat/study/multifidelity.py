@@ -522,6 +522,21 @@ def pilot_chunk_size(low: Any, pilot: int) -> int | None:
     return -(-pilot // 2) if batch and 1 < pilot <= batch else None
 
 
+def fill_batches(n: int, pilot: int, batch: int | None, cap: int) -> int:
+    """A batched model's allocated trials rounded up to fill its last batch.
+
+    The trials after the pilot go out in chunks of ``batch``, and a batch costs about as
+    much however many of its columns are trials (in the 30-exact-trial run of
+    ``combined-multifidelity``, 121 fine trials in batches of 30, 64 and 27 cost 0.51 of an
+    exact trial each, against 0.38 on full batches), so the columns left empty are trials
+    had for nothing. At most ``max(n, cap)`` (the allocation's ``max_ratio``); ``n`` itself
+    for a model that takes one row per call (``batch`` None or 1) or when ``n <= pilot``.
+    """
+    if not batch or batch <= 1 or n <= pilot:
+        return n
+    return min(pilot + -(-(n - pilot) // batch) * batch, max(n, cap))
+
+
 def run_point(study: Any, point: Any, model: Any, out_dir: Path,
               run: Callable[..., None], say: Callable[[str], None]) -> None:
     """The exact and low-fidelity trials of one sweep point of a Monte Carlo study.
@@ -598,8 +613,12 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
         for k, name in enumerate(names):
             if fixed[name] is not None:
                 sizes[name] = int(fixed[name])
+            elif alloc.used[k]:
+                sizes[name] = fill_batches(
+                    int(alloc.n[k + 1]), pilot, getattr(lows[name], "preferred_chunk_size", None),
+                    math.ceil(cfg["max_ratio"] * n0))
             else:
-                sizes[name] = int(alloc.n[k + 1]) if alloc.used[k] else pilot
+                sizes[name] = pilot
         set_meta(main, "mf_allocation", {
             "models": names, "n": [n0, *sizes.values()], "ratios": list(alloc.ratios),
             "used": list(alloc.used), "pilot_cost_ratios": measured, "cost_ratios": w,
