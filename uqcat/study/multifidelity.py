@@ -525,12 +525,13 @@ def pilot_chunk_size(low: Any, pilot: int) -> int | None:
 def fill_batches(n: int, pilot: int, batch: int | None, cap: int) -> int:
     """A batched model's allocated trials rounded up to fill its last batch.
 
-    The trials after the pilot go out in chunks of ``batch``, and a batch costs about as
-    much however many of its columns are trials (in the 30-exact-trial run of
-    ``combined-multifidelity``, 121 fine trials in batches of 30, 64 and 27 cost 0.51 of an
-    exact trial each, against 0.38 on full batches), so the columns left empty are trials
-    had for nothing. At most ``max(n, cap)`` (the allocation's ``max_ratio``); ``n`` itself
-    for a model that takes one row per call (``batch`` None or 1) or when ``n <= pilot``.
+    The trials after the pilot go out in chunks of ``batch``, and a partial batch costs
+    more a trial than a full one: in two runs of ``combined-multifidelity --trials 30``, the
+    fine engine's 91 trials after the pilot in batches of 64 and 27 took 2.88 s each, 128 in
+    two full batches 2.52 s (the batch of 27 about 1.5 times as much a trial), so the
+    columns a last batch leaves empty are trials had for little. At most ``max(n, cap)``
+    (the allocation's ``max_ratio``); ``n`` itself for a model that takes one row per call
+    (``batch`` None or 1) or when ``n <= pilot``.
     """
     if not batch or batch <= 1 or n <= pilot:
         return n
