@@ -126,9 +126,38 @@ def test_a_second_run_needs_resume_and_resume_of_a_finished_run_adds_nothing(tmp
     assert "pass --resume" in capsys.readouterr().err
     assert main(["run", str(study), "--out", str(out), "--quiet", "--resume"]) == 0
     assert points_of(out) == first
-    # another definition (--trials) is refused by the ledger
+    # fewer trials are another run
     assert main(["run", str(study), "--out", str(out), "--quiet", "--resume",
-                 "--trials", "120"]) == 2
+                 "--trials", "80"]) == 2
+    assert "does not belong to this run" in capsys.readouterr().err
+
+
+def test_a_resumed_monte_carlo_run_grows_by_more_trials_of_its_design(tmp_path, capsys):
+    """--resume with more trials (of a Monte Carlo study on random rows) keeps the trials
+    recorded and adds the rest, which are those of a run of that size from the start; a
+    design whose rows depend on their number (LHS) is another run."""
+    from uqcat.uq.ledger import read_ledger
+
+    study = mc_study(tmp_path, trials=100)
+    grown, fresh = tmp_path / "grown", tmp_path / "fresh"
+    assert main(["run", str(study), "--out", str(grown), "--quiet"]) == 0
+    first = read_ledger(grown / "ledger-p000-mc.sqlite")
+    assert main(["run", str(study), "--out", str(grown), "--quiet", "--resume",
+                 "--trials", "150"]) == 0
+    assert main(["run", str(study), "--out", str(fresh), "--quiet", "--trials", "150"]) == 0
+    a, b = (read_ledger(p / "ledger-p000-mc.sqlite") for p in (grown, fresh))
+    assert a.n_trials == b.n_trials == 150
+    assert np.array_equal(a.Y[:100], first.Y) and np.array_equal(a.Y, b.Y)
+    assert a.metadata["definition"] == b.metadata["definition"]  # the ledger's is the new one
+    assert points_of(grown) == points_of(fresh)
+    assert main(["run", str(study), "--out", str(grown), "--quiet", "--resume"]) == 2
+    assert "does not belong to this run" in capsys.readouterr().err  # 100 < 150 recorded
+    lhs = tmp_path / "lhs.toml"
+    lhs.write_text(study.read_text().replace('method = "monte_carlo"',
+                                             'method = "monte_carlo"\nrule = "lhs"'))
+    assert main(["run", str(lhs), "--out", str(tmp_path / "l"), "--quiet"]) == 0
+    assert main(["run", str(lhs), "--out", str(tmp_path / "l"), "--quiet", "--resume",
+                 "--trials", "150"]) == 2
     assert "does not belong to this run" in capsys.readouterr().err
 
 

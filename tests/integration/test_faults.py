@@ -380,7 +380,7 @@ def test_resume_into_the_folder_of_another_study_is_refused_before_any_trial(
 
 def test_a_changed_study_file_is_refused_with_the_cli_way_out(finished, capsys):
     study, out = finished
-    study.write_text(mc_text(name="study-a", trials=60))
+    study.write_text(mc_text(name="study-a", trials=30))  # fewer trials: another run
     before = snapshot(out)
     status, _, err = _run_main(["run", str(study), "--out", str(out), "--resume", "--quiet"],
                                capsys)

@@ -121,6 +121,30 @@ def expected_definitions(study: Study) -> dict[str, dict[str, Any]]:
     return out
 
 
+def extends(stored: str, wanted: dict[str, Any]) -> bool:
+    """Whether a ledger's stored definition is ``wanted`` with fewer (or as many) trials.
+
+    Only for a Monte Carlo study on random rows without low-fidelity models: its first rows
+    do not depend on the number of trials, so a resumed run may add trials (the runner
+    still checks every recorded trial's inputs against the design). ``wanted`` is an entry
+    of :func:`expected_definitions`.
+    """
+    from ..uq.ledger import definition_text
+
+    analysis = wanted["study"]["analysis"]
+    if (analysis["method"] != "monte_carlo" or analysis.get("rule") != "random"
+            or analysis.get("multifidelity") is not None):
+        return False
+    try:
+        old = json.loads(stored)
+        new = json.loads(definition_text(wanted))
+        n_old = old["study"]["analysis"].pop("trials")
+        n_new = new["study"]["analysis"].pop("trials")
+    except (ValueError, KeyError, TypeError, AttributeError):
+        return False
+    return bool(old == new and n_old <= n_new)
+
+
 def check_folder(study: Study, out_dir: Path, *, resume: bool) -> None:
     """Refuse, before any trial runs, a results folder this study cannot use.
 
@@ -131,11 +155,14 @@ def check_folder(study: Study, out_dir: Path, *, resume: bool) -> None:
 
     existing = sorted(out_dir.glob("ledger-p*.sqlite"))
     data = {p: read_ledger(p) for p in existing}
-    wanted = {name: definition_text(d) for name, d in expected_definitions(study).items()}
+    definitions = expected_definitions(study)
+    wanted = {name: definition_text(d) for name, d in definitions.items()}
     for p, d in data.items():
         stored = d.metadata.get("definition", "")
         if wanted.get(p.name) == stored:
             continue
+        if resume and p.name in definitions and extends(stored, definitions[p.name]):
+            continue  # more trials of the same design: _ledger records the new definition
         try:
             other = json.loads(stored)["study"]["study"]["name"]
         except (ValueError, KeyError, TypeError):
@@ -217,6 +244,12 @@ def _ledger(study: Study, path: Path, point: Point, part: str, model: Any) -> An
     inputs, outputs = check_model(model)
     definition = {"study": study.definition(), "point": point.index, "part": part,
                   "values": point.values()}
+    if path.exists():  # a resumed Monte Carlo run with more trials (check_folder allowed it)
+        from ..uq.ledger import definition_text, read_ledger, redefine_ledger
+
+        stored = read_ledger(path).metadata.get("definition", "")
+        if stored != definition_text(definition) and extends(stored, definition):
+            redefine_ledger(path, definition)
     try:
         return Ledger(path, definition=definition, seed=study.seed, input_names=inputs,
                       output_names=outputs)

@@ -54,6 +54,7 @@ __all__ = [
     "definition_text",
     "package_versions",
     "read_ledger",
+    "redefine_ledger",
 ]
 
 SCHEMA_VERSION = 1
@@ -395,6 +396,25 @@ def annotate_ledger(path: str | os.PathLike[str], key: str, value: str) -> None:
             raise ValueError(f"{path} is not a uqcat ledger (no metadata)")
         with con:
             con.execute("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)", (key, value))
+    finally:
+        con.close()
+
+
+def redefine_ledger(path: str | os.PathLike[str], definition: str | Mapping[str, Any]) -> None:
+    """Replace the study definition (and its SHA-256) of an existing ledger.
+
+    For a run whose definition changed in a way its recorded trials do not depend on (more
+    trials of the same random design, say); the caller decides that. The trials stay.
+    """
+    path = os.fspath(path)
+    check_ledger_file(path)
+    text = definition_text(definition)
+    con = sqlite3.connect(path, timeout=60.0)
+    try:
+        with con:
+            con.executemany("INSERT OR REPLACE INTO meta (key, value) VALUES (?, ?)", [
+                ("definition", text),
+                ("definition_sha256", hashlib.sha256(text.encode("utf-8")).hexdigest())])
     finally:
         con.close()
 
