@@ -142,8 +142,10 @@ def test_a_resumed_monte_carlo_run_grows_by_more_trials_of_its_design(tmp_path, 
     grown, fresh = tmp_path / "grown", tmp_path / "fresh"
     assert main(["run", str(study), "--out", str(grown), "--quiet"]) == 0
     first = read_ledger(grown / "ledger-p000-mc.sqlite")
+    study.write_text(study.read_text().replace('name = "ish-mc"',
+                                               'name = "ish-mc"\ndescription = "grown"'))
     assert main(["run", str(study), "--out", str(grown), "--quiet", "--resume",
-                 "--trials", "150"]) == 0
+                 "--trials", "150"]) == 0  # a new description too
     assert main(["run", str(study), "--out", str(fresh), "--quiet", "--trials", "150"]) == 0
     a, b = (read_ledger(p / "ledger-p000-mc.sqlite") for p in (grown, fresh))
     assert a.n_trials == b.n_trials == 150

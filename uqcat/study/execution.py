@@ -126,7 +126,8 @@ def extends(stored: str, wanted: dict[str, Any]) -> bool:
 
     Only for a Monte Carlo study on random rows without low-fidelity models: its first rows
     do not depend on the number of trials, so a resumed run may add trials (the runner
-    still checks every recorded trial's inputs against the design). ``wanted`` is an entry
+    still checks every recorded trial's inputs against the design). The study's
+    ``description`` may change with them (no result depends on it). ``wanted`` is an entry
     of :func:`expected_definitions`.
     """
     from ..uq.ledger import definition_text
@@ -140,6 +141,8 @@ def extends(stored: str, wanted: dict[str, Any]) -> bool:
         new = json.loads(definition_text(wanted))
         n_old = old["study"]["analysis"].pop("trials")
         n_new = new["study"]["analysis"].pop("trials")
+        for d in (old, new):
+            d["study"]["study"].pop("description", None)
     except (ValueError, KeyError, TypeError, AttributeError):
         return False
     return bool(old == new and n_old <= n_new)
