@@ -429,12 +429,15 @@ def test_check_predicts_from_the_correlations_of_the_studys_scenario(tmp_path, c
                          ).reference_scenario is None
 
 
-def test_a_catenary_runs_chunks_of_minutes_not_hours(tmp_path):
+def test_a_catenary_runs_chunks_of_minutes_not_hours(tmp_path, monkeypatch):
     """Without a chunk_size, a catenary study's chunks stay within CHUNK_SECONDS of a
     worker's time by the cost estimate (exact and low-fidelity parts by their weights); an
     analytic study keeps the runner's default."""
+    from uqcat.study import cost as cost_module
     from uqcat.study.cost import estimate_cost
     from uqcat.study.execution import CHUNK_SECONDS, max_chunk_sizes
+
+    monkeypatch.setattr(cost_module, "machine_factor", lambda: 1.0)  # the reference machine
 
     text = GOOD_CATENARY.replace("trials = 20", "trials = 3000\n"
                                  "[analysis.multifidelity]\n"

@@ -148,11 +148,17 @@ def extends(stored: str, wanted: dict[str, Any]) -> bool:
     return bool(old == new and n_old <= n_new)
 
 
-def check_folder(study: Study, out_dir: Path, *, resume: bool) -> None:
+def check_folder(study: Study, out_dir: Path, *, resume: bool) -> dict[Path, dict[str, Any]]:
     """Refuse, before any trial runs, a results folder this study cannot use.
 
     Every ledger in it must be readable (a damaged one is named and left as it is) and
     belong to this study; without ``resume`` none may hold trials.
+
+    Returns
+    -------
+    dict
+        The ledgers of a run that grows (:func:`extends`) and the definition each is to
+        record, empty otherwise; nothing is written here.
     """
     from ..uq.ledger import definition_text, read_ledger
 
@@ -160,12 +166,14 @@ def check_folder(study: Study, out_dir: Path, *, resume: bool) -> None:
     data = {p: read_ledger(p) for p in existing}
     definitions = expected_definitions(study)
     wanted = {name: definition_text(d) for name, d in definitions.items()}
+    grown = {}
     for p, d in data.items():
         stored = d.metadata.get("definition", "")
         if wanted.get(p.name) == stored:
             continue
         if resume and p.name in definitions and extends(stored, definitions[p.name]):
-            continue  # more trials of the same design: _ledger records the new definition
+            grown[p] = definitions[p.name]  # more trials of the same design
+            continue
         try:
             other = json.loads(stored)["study"]["study"]["name"]
         except (ValueError, KeyError, TypeError):
@@ -181,6 +189,7 @@ def check_folder(study: Study, out_dir: Path, *, resume: bool) -> None:
     if not resume and any(d.n_trials for d in data.values()):
         raise StudyError(f"{out_dir}: already holds the trials of a run; pass --resume "
                          "to continue it or choose another --out")
+    return grown
 
 
 def check_execution(backend: str, scheduler: str | None, *, source: str = "") -> None:
@@ -247,12 +256,6 @@ def _ledger(study: Study, path: Path, point: Point, part: str, model: Any) -> An
     inputs, outputs = check_model(model)
     definition = {"study": study.definition(), "point": point.index, "part": part,
                   "values": point.values()}
-    if path.exists():  # a resumed Monte Carlo run with more trials (check_folder allowed it)
-        from ..uq.ledger import definition_text, read_ledger, redefine_ledger
-
-        stored = read_ledger(path).metadata.get("definition", "")
-        if stored != definition_text(definition) and extends(stored, definition):
-            redefine_ledger(path, definition)
     try:
         return Ledger(path, definition=definition, seed=study.seed, input_names=inputs,
                       output_names=outputs)
@@ -454,7 +457,10 @@ def run_study(
     check_execution(backend, scheduler, source=f"{study.path}: execution" if from_file else "")
     out_dir = results_folder(out if out is not None else Path("results") / study.name)
     with FolderLock(out_dir):
-        check_folder(study, out_dir, resume=resume)
+        from ..uq.ledger import redefine_ledger
+
+        for path, definition in check_folder(study, out_dir, resume=resume).items():
+            redefine_ledger(path, definition)  # a Monte Carlo run grown by more trials
         return _run_locked(study, out_dir, run_trials, say, workers=workers, backend=backend,
                            scheduler=scheduler, retry_failed=retry_failed, progress=progress)
 
