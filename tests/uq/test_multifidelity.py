@@ -232,7 +232,8 @@ def test_the_worth_is_measured_against_all_trials_moments(population):
     with 10 degrees of freedom, kurtosis 4 as nu's over 100 catenaries of scenario (d):
     measured over the draws) and far steadier from draw to draw than their own jackknife,
     whose fourth moment rests on 30 values. (With 6 degrees of freedom, an infinite eighth
-    moment, the delta method's error of a std of 30 comes out a third large, docs/uq.md.)"""
+    moment, the delta method's error of a std of 30 comes out a fifth to a third large,
+    benchmarks/mf_reference_error.py.)"""
     rng = np.random.default_rng(5)
     n, draws = 30, 400
 
