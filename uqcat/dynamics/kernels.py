@@ -533,26 +533,69 @@ def mass_reach(m_ptr: np.ndarray, m_ind: np.ndarray) -> int:
 
 
 @njit(cache=True, nogil=True)
+def small_solve(A: np.ndarray, b: np.ndarray, n: int) -> None:
+    """Solve ``A[:n, :n] x = b[:n]`` in place, ``x`` into ``b``.
+
+    Gaussian elimination with partial pivoting; ``A`` is overwritten. No allocation: the
+    active-set solves of the Online loops call it at every step.
+    """
+    for k in range(n):
+        p = k
+        big = abs(A[k, k])
+        for i in range(k + 1, n):
+            if abs(A[i, k]) > big:
+                big = abs(A[i, k])
+                p = i
+        if p != k:
+            for j in range(n):
+                tmp = A[k, j]
+                A[k, j] = A[p, j]
+                A[p, j] = tmp
+            tmp = b[k]
+            b[k] = b[p]
+            b[p] = tmp
+        for i in range(k + 1, n):
+            m = A[i, k] / A[k, k]
+            if m != 0.0:
+                for j in range(k, n):
+                    A[i, j] -= m * A[k, j]
+                b[i] -= m * b[k]
+    for k in range(n - 1, -1, -1):
+        acc = b[k]
+        for j in range(k + 1, n):
+            acc -= A[k, j] * b[j]
+        b[k] = acc / A[k, k]
+
+
+@njit(cache=True, nogil=True)
 def solve_active_set(
     y_h: np.ndarray,
-    G: np.ndarray,
+    GT: np.ndarray,
     s: np.ndarray,
     ks: np.ndarray,
     sigma: np.ndarray,
     act: np.ndarray,
     f: np.ndarray,
     y: np.ndarray,
+    idx: np.ndarray,
+    A: np.ndarray,
+    rhs: np.ndarray,
     max_block_iter: int,
     max_iter: int,
 ) -> int:
-    """Compiled twin of :func:`uqcat.dynamics.lcp.solve_active_set`.
+    """Compiled twin of :func:`uqcat.dynamics.lcp.solve_active_set`, without allocation.
 
-    ``act`` (bool, m) holds the initial guess and, on return, the active set; ``f`` and
-    ``y`` (m,) receive the forces and the observations; ``ks = kappa * sigma``. Returns the
-    number of linear solves, or ``-1`` when no consistent active set was found.
+    Solves ``f = kappa max(0, sigma (y_h - s G f))`` exactly for the forces ``f`` (m,) [N].
+    ``GT`` (m, m) is the transpose of the compliance ``G`` (the response to force ``i`` is
+    row ``i``, read contiguously), ``s``, ``sigma`` (m,) the law of
+    :meth:`uqcat.dynamics.coupled.CoupledModel.law` and ``ks = kappa * sigma``. ``act``
+    (bool, m) holds the initial guess and, on return, the active set; ``f`` and ``y`` (m,)
+    receive the forces and the observations; ``idx`` (int, m), ``A`` (m, m) and ``rhs`` (m,)
+    are work arrays. Whole-set updates for the first ``max_block_iter`` iterations, then one
+    change at a time. Returns the number of linear solves, or ``-1`` when no consistent
+    active set was found in ``max_iter``.
     """
     m = y_h.shape[0]
-    idx = np.empty(m, dtype=np.int64)
     for n_iter in range(1, max_iter + 1):
         na = 0
         for i in range(m):
@@ -562,27 +605,29 @@ def solve_active_set(
                 na += 1
         if na == 1:
             i = idx[0]
-            f[i] = ks[i] * y_h[i] / (1.0 + ks[i] * s[i] * G[i, i])
+            f[i] = ks[i] * y_h[i] / (1.0 + ks[i] * s[i] * GT[i, i])
             fi = f[i]
             for r in range(m):
-                y[r] = y_h[r] - s[r] * (G[r, i] * fi)
+                y[r] = y_h[r] - s[r] * (GT[i, r] * fi)
         elif na > 1:
-            A = np.empty((na, na))
-            rhs = np.empty(na)
             for a in range(na):
                 ia = idx[a]
                 for b in range(na):
-                    A[a, b] = ks[ia] * s[ia] * G[ia, idx[b]]
+                    A[a, b] = ks[ia] * s[ia] * GT[idx[b], ia]
                 A[a, a] += 1.0
                 rhs[a] = ks[ia] * y_h[ia]
-            sol = np.linalg.solve(A, rhs)
+            small_solve(A, rhs, na)
             for a in range(na):
-                f[idx[a]] = sol[a]
+                f[idx[a]] = rhs[a]
             for r in range(m):
-                acc = 0.0
-                for a in range(na):
-                    acc += G[r, idx[a]] * sol[a]
-                y[r] = y_h[r] - s[r] * acc
+                y[r] = 0.0
+            for a in range(na):
+                ia = idx[a]
+                ra = rhs[a]
+                for r in range(m):
+                    y[r] += GT[ia, r] * ra
+            for r in range(m):
+                y[r] = y_h[r] - s[r] * y[r]
         else:
             for r in range(m):
                 y[r] = y_h[r]
@@ -631,7 +676,7 @@ def online_loop(
     w: np.ndarray,
     gap: np.ndarray,
     compliance: np.ndarray,
-    G: np.ndarray,
+    GT: np.ndarray,
     contact_dropper: np.ndarray,
     slot: np.ndarray,
     b_index: np.ndarray,
@@ -678,9 +723,9 @@ def online_loop(
     widx, w, gap : ndarray, shapes (n_steps + 1, 4), (n_steps + 1, 4), (n_steps + 1,)
         Contact schedule.
     compliance : ndarray, shape (n_steps + 1,)
-    G : ndarray, shape (1 + n_d, 1 + n_d)
-        Compliance of the force directions; the dropper block is set, the contact row and
-        column are written at each step.
+    GT : ndarray, shape (1 + n_d, 1 + n_d)
+        Compliance of the force directions, transposed (:func:`solve_active_set`); the
+        dropper block is set, the contact row and column are written at each step.
     contact_dropper, slot : ndarray, shapes (n_visited, 4, n_d) and (n_steps + 1,)
     b_index, b_coef : ndarray, shape (n_d, 6)
     dropper_k, dropper_n0 : ndarray, shape (n_d,)
@@ -718,6 +763,9 @@ def online_loop(
     u = state[:N].copy()
     y_h = np.empty(m)
     y = np.empty(m)
+    idx = np.empty(m, dtype=np.int64)  # the active-set solve's work arrays
+    A = np.empty((m, m))
+    rhs = np.empty(m)
     touched = np.empty(5 + 6 * nd, dtype=np.int64)
     h_lo, h_hi, h_off = lo[head_col], hi[head_col], off[head_col]
     two_dt = 2.0 / dt
@@ -760,15 +808,15 @@ def online_loop(
             for c in range(6):
                 acc += b_coef[j, c] * u[b_index[j, c]]
             y_h[1 + j] = dropper_n0[j] - dropper_k[j] * acc
-        G[0, 0] = compliance[k]
+        GT[0, 0] = compliance[k]
         e = slot[k]
         for j in range(nd):
             acc = 0.0
             for a in range(4):
                 acc += w[k, a] * contact_dropper[e, a, j]
-            G[0, 1 + j] = acc
-            G[1 + j, 0] = acc
-        it = solve_active_set(y_h, G, s, ks, sigma, act, f, y, 20, 500)
+            GT[0, 1 + j] = acc
+            GT[1 + j, 0] = acc
+        it = solve_active_set(y_h, GT, s, ks, sigma, act, f, y, idx, A, rhs, 20, 500)
         if it < 0:
             return n_it, k
         n_it += it

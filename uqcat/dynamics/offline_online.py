@@ -289,8 +289,8 @@ def integrate_online(
     s_, kappa, sigma = model.law()
     act = np.zeros(1 + nd, dtype=bool)
     act[np.asarray(start.active, dtype=np.int64)] = True
-    G = np.empty((1 + nd, 1 + nd))
-    G[1:, 1:] = offline.dropper_dropper
+    GT = np.empty((1 + nd, 1 + nd))  # the compliance, transposed (kernels.solve_active_set)
+    GT[1:, 1:] = offline.dropper_dropper.T
     base = np.zeros(N)
     base[model.i_up] = 2.0 * model.uplift  # F_up in both F_{n+1} and F_n
     if model.f_const is not None:
@@ -304,7 +304,7 @@ def integrate_online(
         U.start, U.lo, U.fptr, U.fwd, U.hi, U.bptr, U.bwd, U.inv, base,
         model.i_head, model.n, model.coef.dt,
         np.ascontiguousarray(schedule.widx, dtype=np.int64), np.ascontiguousarray(schedule.w),
-        schedule.gap, offline.compliance, G, offline.contact_dropper,
+        schedule.gap, offline.compliance, GT, offline.contact_dropper,
         offline.element_slot.astype(np.int64), model.b_index.astype(np.int64), model.b_coef,
         model.dropper_k, model.dropper_n0, s_, kappa * sigma, sigma,
         bank.lo, bank.hi, bank.off, bank.vals, offline.wire_cols.astype(np.int64),

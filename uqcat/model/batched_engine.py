@@ -76,7 +76,8 @@ from uqcat.dynamics.coupled import (
     dropper_matrix,
     newmark_operators,
 )
-from uqcat.dynamics.kernels import envelope, mass_reach
+from uqcat.dynamics.kernels import envelope, mass_reach, solve_active_set
+from uqcat.dynamics.lcp import solve_active_set as solve_active_set_static
 from uqcat.dynamics.linearisation import free_index, linearise
 from uqcat.dynamics.offline_online import offline_stage
 
@@ -418,107 +419,6 @@ def _advance(U: np.ndarray, Z: np.ndarray, Y: np.ndarray, zy: float, zu: float, 
 
 
 @numba.njit(cache=True)
-def _small_solve(A: np.ndarray, b: np.ndarray, n: int) -> None:  # pragma: no cover
-    """Solve ``A[:n, :n] x = b[:n]`` in place (Gaussian elimination, partial pivoting)."""
-    for k in range(n):
-        p = k
-        big = abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > big:
-                big = abs(A[i, k])
-                p = i
-        if p != k:
-            for j in range(n):
-                tmp = A[k, j]
-                A[k, j] = A[p, j]
-                A[p, j] = tmp
-            tmp = b[k]
-            b[k] = b[p]
-            b[p] = tmp
-        for i in range(k + 1, n):
-            m = A[i, k] / A[k, k]
-            if m != 0.0:
-                for j in range(k, n):
-                    A[i, j] -= m * A[k, j]
-                b[i] -= m * b[k]
-    for k in range(n - 1, -1, -1):
-        s = b[k]
-        for j in range(k + 1, n):
-            s -= A[k, j] * b[j]
-        b[k] = s / A[k, k]
-
-
-@numba.njit(cache=True)
-def _active_set(yh: np.ndarray, GT: np.ndarray, s: np.ndarray,  # pragma: no cover
-                ks: np.ndarray, sigma: np.ndarray, act: np.ndarray, f: np.ndarray, y: np.ndarray,
-                idx: np.ndarray, A: np.ndarray, rhs: np.ndarray, max_block: int,
-                max_iter: int) -> int:
-    """``f = kappa max(0, sigma (yh - s G f))`` exactly, as ``lcp.solve_active_set``.
-
-    ``yh`` (m,) the observations without the forces, ``GT`` (m, m) the transpose of their
-    compliance ``G`` (so that the responses to a force are read by rows),
-    ``s``, ``sigma`` (m,) the law of ``CoupledModel.law`` and ``ks = kappa sigma``; ``y``,
-    ``idx``, ``A``, ``rhs`` are work arrays. ``act`` (bool, m) is the initial guess and
-    returns the active set; ``f`` (m,) returns the forces [N]. Whole-set updates for the
-    first ``max_block`` iterations, then one change at a time. Returns the number of
-    iterations (one linear solve each), or ``-1`` if no consistent set was found in
-    ``max_iter``.
-    """
-    m = yh.shape[0]
-    for it in range(1, max_iter + 1):
-        na = 0
-        for i in range(m):
-            f[i] = 0.0
-            if act[i]:
-                idx[na] = i
-                na += 1
-        if na == 1:
-            i = idx[0]
-            f[i] = ks[i] * yh[i] / (1.0 + ks[i] * s[i] * GT[i, i])
-            fi = f[i]
-            for r in range(m):
-                y[r] = yh[r] - s[r] * (GT[i, r] * fi)
-        elif na > 1:
-            for a in range(na):
-                ia = idx[a]
-                for b in range(na):
-                    A[a, b] = ks[ia] * s[ia] * GT[idx[b], ia]
-                A[a, a] += 1.0
-                rhs[a] = ks[ia] * yh[ia]
-            _small_solve(A, rhs, na)
-            for a in range(na):
-                f[idx[a]] = rhs[a]
-            for r in range(m):
-                y[r] = 0.0
-            for a in range(na):
-                ia = idx[a]
-                ra = rhs[a]
-                for r in range(m):
-                    y[r] += GT[ia, r] * ra
-            for r in range(m):
-                y[r] = yh[r] - s[r] * y[r]
-        else:
-            for r in range(m):
-                y[r] = yh[r]
-        first_wrong = -1
-        n_wrong = 0
-        for i in range(m):
-            new = sigma[i] * y[i] > 0.0
-            if new != act[i]:
-                n_wrong += 1
-                if first_wrong < 0:
-                    first_wrong = i
-        if n_wrong == 0:
-            return it
-        if it <= max_block:
-            for i in range(m):
-                act[i] = sigma[i] * y[i] > 0.0
-        else:
-            act[first_wrong] = not act[first_wrong]
-    return -1
-
-
-@numba.njit(cache=True)
 def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.ndarray,
                   gap: np.ndarray, b_index: np.ndarray, b_coef: np.ndarray, n0: np.ndarray,
                   kd_t: np.ndarray, comp: np.ndarray, Rc: np.ndarray, slot: np.ndarray,
@@ -584,7 +484,7 @@ def _contact_step(k: int, Y: np.ndarray, i_head: int, widx: np.ndarray, w: np.nd
             yh[i] = YH[i, t]
         for d in range(nd):
             s[1 + d] = kd_t[d, t]
-        it = _active_set(yh, GT, s, ks, sigma, act[t], fb, ybuf, idx, A, rhs, 20, 500)
+        it = solve_active_set(yh, GT, s, ks, sigma, act[t], fb, ybuf, idx, A, rhs, 20, 500)
         if it < 0:
             return -1
         n_it += it
@@ -859,57 +759,23 @@ class TrialStatics:
     cw_droppers: np.ndarray
 
 
-def _static_active_set(yh: np.ndarray, E: np.ndarray, ke: Callable[[int], np.ndarray],
-                       s: np.ndarray, kappa: np.ndarray, sigma: np.ndarray, *,
-                       max_block_iter: int = 20, max_iter: int = 500
-                       ) -> tuple[np.ndarray, np.ndarray, int]:
-    """:func:`uqcat.dynamics.lcp.solve_active_set` with compliance columns on demand.
+def _compliance_columns(E: np.ndarray, ke: Callable[[int], np.ndarray]
+                        ) -> Callable[[np.ndarray], np.ndarray]:
+    """The static compliance of the force directions by columns, on demand and kept.
 
-    ``G[:, j] = E^T ke(j)``, with ``E`` (N, 1 + n_d) the force directions and ``ke(j)`` the
-    static response (N,) [m/N] to direction ``j``: the same iteration, the same answer.
-    ``yh``, ``s``, ``kappa``, ``sigma`` (1 + n_d,) as there. Returns the forces
-    (1 + n_d,) [N], the active indices and the iterations.
-
-    Raises
-    ------
-    RuntimeError
-        If no consistent active set is found in ``max_iter`` iterations.
+    The ``G`` of :func:`uqcat.dynamics.lcp.solve_active_set`: ``G[:, j] = E^T ke(j)``.
+    ``E`` (N, 1 + n_d) are the force directions and ``ke(j)`` the static response (N,) [m/N]
+    to direction ``j``; only the columns of the active sets visited are formed.
     """
-    m = len(yh)
-    ks = kappa * sigma
-    act = sigma * yh > 0.0
-    f = np.zeros(m)
-    gcols: dict[int, np.ndarray] = {}
+    kept: dict[int, np.ndarray] = {}
 
-    def gcol(j: int) -> np.ndarray:
-        if j not in gcols:
-            gcols[j] = E.T @ ke(j)
-        return gcols[j]
+    def columns(idx: np.ndarray) -> np.ndarray:
+        for j in idx.tolist():
+            if j not in kept:
+                kept[j] = E.T @ ke(j)
+        return np.column_stack([kept[j] for j in idx.tolist()])
 
-    for n_iter in range(1, max_iter + 1):
-        idx = np.flatnonzero(act)
-        f[:] = 0.0
-        if idx.size:
-            Gc = np.column_stack([gcol(j) for j in idx])  # G[:, idx]
-            Gaa = 0.5 * (Gc[idx] + Gc[idx].T)
-            if idx.size == 1:
-                i = idx[0]
-                f[i] = ks[i] * yh[i] / (1.0 + ks[i] * s[i] * Gaa[0, 0])
-            else:
-                A = np.eye(idx.size) + (ks * s)[idx, None] * Gaa
-                f[idx] = np.linalg.solve(A, ks[idx] * yh[idx])
-            y = yh - s * (Gc @ f[idx])
-        else:
-            y = yh
-        new = sigma * y > 0.0
-        wrong = np.flatnonzero(new != act)
-        if wrong.size == 0:
-            return f, idx, n_iter
-        if n_iter <= max_block_iter:
-            act = new
-        else:
-            act[wrong[0]] = ~act[wrong[0]]
-    raise RuntimeError(f"static start: active set not found in {max_iter} iterations")
+    return columns
 
 
 class BatchedEngine:
@@ -1428,7 +1294,8 @@ class BatchedEngine:
             yh[1:] = ts.n0[:, t] - ts.k[:, t] * np.einsum("ij,ij->i", model.b_coef,
                                                           uF[model.b_index])
             s = np.concatenate([[1.0], ts.k[:, t]])
-            f, active, it = _static_active_set(yh, E, ke, s, kappa, sigma)
+            f, active, it = solve_active_set_static(yh, _compliance_columns(E, ke), s, kappa,
+                                                    sigma, np.flatnonzero(sigma * yh > 0.0))
             n_it += it
             forces[:, t] = f
             act[t, active] = True
