@@ -236,10 +236,13 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
                     f"{html.escape(str(mf_cfg.get('estimator')))}): estimate ± standard "
                     "error, against the exact trials alone, the number of exact trials the "
                     "estimate is worth, the run's cost in exact trials and their ratio (what "
-                    "an exact trial of cost buys). The worth is the ratio of two estimated "
-                    "standard errors, and at a few tens of exact trials that of a standard "
-                    "deviation is noisy (docs/reproduction.md: a factor of two with ten "
-                    "low-fidelity trials more or fewer).</p>")
+                    "an exact trial of cost buys). The worth is n_0 times the squared ratio of "
+                    "the error n_0 exact trials alone would have (from the multifidelity "
+                    "estimates of the output's variance and fourth moment) to the "
+                    "estimate's standard error; it is itself an estimate: at 30 exact "
+                    "trials of scenario (d), the worth of the standard deviation of nu, "
+                    "4.20 in truth, was reported between 3.23 and 4.96 in half of 2,000 "
+                    "drawn runs (docs/uq.md).</p>")
         rows = []
         for p in points:
             for n in names:
