@@ -414,9 +414,9 @@ def test_check_predicts_from_the_correlations_of_the_studys_scenario(tmp_path, c
     assert sd["bc"] == 50 * 40 > sc["bc"] > 10
     assert predicted_allocation(a) == sd
     assert main(["check", str(c.path)]) == 0
-    assert "correlations of nu (scenario (c), docs" in capsys.readouterr().out
+    assert "correlations of nu (scenario (c) at 300 km/h, docs" in capsys.readouterr().out
     assert main(["check", str(a.path)]) == 0
-    assert "(scenario (d), none measured for these errors" in capsys.readouterr().out
+    assert "(scenario (d) at 300 km/h, none measured for these errors" in capsys.readouterr().out
     # the estimate carries both, and so does the check's JSON
     for study, pair in ((c, ("c", "c")), (a, (None, "d"))):
         cost = estimate_cost(study)
@@ -427,6 +427,32 @@ def test_check_predicts_from_the_correlations_of_the_studys_scenario(tmp_path, c
     # nothing predicted, no reference
     assert estimate_cost(load_study(write(tmp_path, GOOD_CATENARY, "n.toml"))
                          ).reference_scenario is None
+
+
+def test_check_predicts_from_the_correlations_measured_at_the_study_speed(tmp_path, capsys):
+    """Scenario (d) at 200 km/h: both engines follow the exact solver more closely than at
+    300 km/h (its run's pilot dropped the fine engine, docs/reproduction.md), and the check
+    predicts from those correlations; at a speed with none measured, from 300 km/h's."""
+    from uqcat.cli import main
+    from uqcat.study.cost import SPEED_CORRELATIONS, predicted_allocation, reference_speed
+
+    mf = ("trials = 40\n[analysis.multifidelity]\npilot = 10\nmax_ratio = 50\n"
+          "[analysis.multifidelity.models.b]\nkind = \"batched\"\n"
+          "[analysis.multifidelity.models.bc]\nkind = \"batched\"\n"
+          "element_length_m = 1.2\ndt_s = 2e-3")
+    text = GOOD_CATENARY.replace("trials = 20", mf)
+    studies = {v: load_study(write(tmp_path, text.replace(
+        "speed_kmh = 300\nuplift_n = 168.47", f"speed_kmh = {v}\nuplift_n = 120"),
+        f"d{v}.toml")) for v in (200, 300, 320)}
+    assert ("d", 200.0) in SPEED_CORRELATIONS
+    assert [reference_speed(s) for s in studies.values()] == [200.0, 300.0, 300.0]
+    at = {v: predicted_allocation(s) for v, s in studies.items()}
+    assert at[300]["b"] > 10 == at[200]["b"]  # the fine engine: kept at 300, the pilot at 200
+    assert at[320] == at[300]
+    assert main(["check", str(studies[200].path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["reference_speed_kmh"] == 200.0
+    assert main(["check", str(studies[200].path)]) == 0
+    assert "(scenario (d) at 200 km/h, docs" in capsys.readouterr().out
 
 
 def test_a_catenary_runs_chunks_of_minutes_not_hours(tmp_path, monkeypatch):

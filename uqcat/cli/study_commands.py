@@ -68,7 +68,8 @@ def _check(args: argparse.Namespace) -> int:
                           "weights": cost.weights, "slowdown": cost.slowdown,
                           "machine_factor": cost.machine,
                           "predicted_at_most": cost.predicted, "scenario": cost.scenario,
-                          "reference_scenario": cost.reference_scenario}))
+                          "reference_scenario": cost.reference_scenario,
+                          "reference_speed_kmh": cost.reference_speed_kmh}))
         return EXIT_OK
     print(f"# {study.path}: valid")
     print(_toml(study.resolved()))
@@ -86,8 +87,9 @@ def _check(args: argparse.Namespace) -> int:
               "(the memory bandwidth they share)")
     if cost.predicted:
         ref = cost.reference_scenario
-        whose = (f"scenario ({ref})" if ref == cost.scenario
-                 else f"scenario ({ref}), none measured for these errors")
+        whose = (f"scenario ({ref}) at {cost.reference_speed_kmh:g} km/h" if ref == cost.scenario
+                 else f"scenario ({ref}) at {cost.reference_speed_kmh:g} km/h, none measured "
+                 "for these errors")
         print(f"# low-fidelity runs predicted from the reference correlations of nu "
               f"({whose}, docs/fast.md); the pilot decides them: "
               + ", ".join(f"{p} at most {n}" for p, n in cost.predicted.items()))

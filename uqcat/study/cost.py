@@ -18,10 +18,10 @@ from .definition import (
 )
 
 __all__ = ["BATCHED_COST_RATIO", "PROBE_REFERENCE_S", "REFERENCE_ENGINES",
-           "SCENARIO_CORRELATIONS", "SPACING_SECONDS", "WORKER_SLOWDOWN", "CostEstimate",
-           "estimate_cost",
-           "low_cost_ratio", "machine_factor", "predicted_allocation", "reference_scenario",
-           "runs_per_point", "scenario_of"]
+           "SCENARIO_CORRELATIONS", "SPACING_SECONDS", "SPEED_CORRELATIONS", "WORKER_SLOWDOWN",
+           "CostEstimate", "estimate_cost", "low_cost_ratio", "machine_factor",
+           "predicted_allocation", "reference_scenario", "reference_speed", "runs_per_point",
+           "scenario_of"]
 
 #: The batched engines measured side by side with the exact solver on the same 100 installed
 #: catenaries of scenario (d) (``benchmarks/lowfi_vs_exact.py``, docs/fast.md), keyed by the
@@ -41,6 +41,15 @@ REFERENCE_ENGINES = {(1.0, 1.0): (BATCHED_COST_RATIO, 0.99906),
 SCENARIO_CORRELATIONS = {"a": {(1.0, 1.0): 0.99936, (2.0, 2.0): 0.98838},
                          "c": {(1.0, 1.0): 0.99442, (2.0, 2.0): 0.94897},
                          "c'": {(1.0, 1.0): 0.99882, (2.0, 2.0): 0.97224}}
+
+#: The correlation of nu of the two engines with the exact solver in scenario (d) at the
+#: paper's other speeds and F_up (section 6.3), from the runs of ``studies/combined-eq8-200``
+#: and ``-250.toml`` (docs/reproduction.md; docs/runs/combined-eq8-200/, -250/summary.json):
+#: at 250 km/h over their 100 exact trials each; at 200 km/h the coarse engine's over 100
+#: and the fine engine's over the pilot's 64 pairs (its only trials: the pilot dropped it).
+#: Keyed by (scenario, speed [km/h]); a study at another speed predicts from 300 km/h's.
+SPEED_CORRELATIONS = {("d", 200.0): {(1.0, 1.0): 0.9998, (2.0, 2.0): 0.99838},
+                      ("d", 250.0): {(1.0, 1.0): 0.99983, (2.0, 2.0): 0.99433}}
 
 #: Extra time of an exact trial with dropper spacing errors on the 20-span benchmark with 0.6
 #: m elements, at the speed of :data:`PROBE_REFERENCE_S` [s]: its own mesh and form-finding
@@ -132,6 +141,8 @@ class CostEstimate:
     #: the scenario whose measured correlations predict the allocation
     #: (:func:`reference_scenario`), None when nothing is predicted
     reference_scenario: str | None = None
+    #: the speed of those correlations [km/h] (:func:`reference_speed`), None likewise
+    reference_speed_kmh: float | None = None
 
     @property
     def seconds(self) -> float:
@@ -235,7 +246,8 @@ def estimate_cost(study: Study, *, measure: bool = False, workers: int | None = 
                         per_run_source=source, workers=workers, upper_bound=upper,
                         weights=weights, slowdown=slowdown, predicted=predicted,
                         machine=machine, scenario=scenario_of(study),
-                        reference_scenario=reference_scenario(study) if predicted else None)
+                        reference_scenario=reference_scenario(study) if predicted else None,
+                        reference_speed_kmh=reference_speed(study) if predicted else None)
 
 
 def _engine_key(element_ratio: float, dt_ratio: float) -> tuple[float, float]:
@@ -279,7 +291,8 @@ def reference_scenario(study: Study) -> str:
 def _reference(study: Study, name: str) -> tuple[float, float] | None:
     """(cost ratio, correlation of nu) of a batched model of :data:`REFERENCE_ENGINES`.
 
-    The correlation is that of the study's scenario (:func:`reference_scenario`).
+    The correlation is that of the study's scenario (:func:`reference_scenario`) and speed
+    (:func:`reference_speed`).
     """
     spec = study.analysis.multifidelity["models"][name]  # type: ignore[index]
     if spec["kind"] != "batched":
@@ -290,8 +303,24 @@ def _reference(study: Study, name: str) -> tuple[float, float] | None:
     ref = REFERENCE_ENGINES.get(key)
     if ref is None:
         return None
-    own = SCENARIO_CORRELATIONS.get(reference_scenario(study), {})
+    scenario = reference_scenario(study)
+    own = (SPEED_CORRELATIONS.get((scenario, reference_speed(study)))
+           or SCENARIO_CORRELATIONS.get(scenario, {}))
     return ref[0], own.get(key, ref[1])
+
+
+def reference_speed(study: Study) -> float:
+    """The speed [km/h] whose measured correlations predict the study's allocation.
+
+    The study's own where :data:`SPEED_CORRELATIONS` has it for its scenario (one speed for
+    every sweep point), else 300 km/h, where the others were measured.
+    """
+    speeds = {float(v) for v in study.speeds}
+    if len(speeds) == 1:
+        speed = speeds.pop()
+        if (reference_scenario(study), speed) in SPEED_CORRELATIONS:
+            return speed
+    return 300.0
 
 
 def predicted_allocation(study: Study) -> dict[str, int] | None:
@@ -303,8 +332,9 @@ def predicted_allocation(study: Study) -> dict[str, int] | None:
     its scenarios (the low-fidelity models among themselves as if each were the one above it
     plus independent noise, ``rho_jk = rho_k / rho_j``: 0.98952 for the two batched engines
     in scenario (d), 0.98896 measured; 0.95429 in (c), 0.968 measured) and at their
-    reference cost ratios. It is a prediction for a study of those scenarios at 300 km/h
-    with nu among ``allocate_for``; the run allocates from its own pilot.
+    reference cost ratios, at the study's speed where :data:`SPEED_CORRELATIONS` has it. It
+    is a prediction for a study of those scenarios at those speeds with nu among
+    ``allocate_for``; the run allocates from its own pilot.
 
     Returns
     -------
