@@ -196,8 +196,32 @@ def _committed(ledger: Path) -> int:
         return 0
 
 
+def test_a_report_of_an_unfinished_run_reports_what_it_has(tmp_path, capsys):
+    """A run stopped between legs: its ledgers hold 150 of 400 trials and 100 of the 240
+    trials of its fresh M-sets. The report is of what they hold, says so, and leaves out the
+    M-sets (not computed from short sets) instead of failing."""
+    out = tmp_path / "r"
+    assert main(["run", str(mc_study(tmp_path)), "--out", str(out), "--quiet"]) == 0
+    full = points_of(out)[0]
+    for part, keep in (("mc", 150), ("msets", 100)):
+        with sqlite3.connect(out / f"ledger-p000-{part}.sqlite") as con:
+            con.execute("DELETE FROM trials WHERE idx >= ?", (keep,))
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0
+    err = capsys.readouterr().err
+    assert "the run is unfinished (150 of 400 trials" in err and "--resume" in err
+    point = points_of(out)[0]
+    assert (point["n_trials"], point["n_planned"], full["n_planned"]) == (150, 400, 400)
+    assert point["outputs"]["y"]["n"] == 150 != full["outputs"]["y"]["n"]
+    assert point["sizing"]["msets"]["unavailable"] == ("4 sets of up to 40 trials need 240 "
+                                                       "trials, 100 recorded")
+    assert "spread_mean" in full["sizing"]["msets"]
+    html_text = (out / "report.html").read_text()
+    assert "The run is unfinished" in html_text and "not yet, 4 sets" in html_text
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
-def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, sig):
+def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, sig, capsys):
     # 200 trials of 15 ms in chunks of 5: about 3 s, long enough to be interrupted
     study = mc_study(tmp_path, trials=200, sleep=0.015, chunk=5, source="sample")
     ref = tmp_path / "ref"
@@ -220,10 +244,21 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, sig):
     else:
         assert proc.returncode == -signal.SIGKILL
     assert not (out / "summary.json").exists()
+    # a report of the trials so far says the run is unfinished, and by how much
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0
+    assert f"the run is unfinished ({done:,} of 200 trials" in capsys.readouterr().err
+    point = strict_json(out / "summary.json")["points"][0]
+    assert (point["n_trials"], point["n_planned"]) == (done, 200)
+    assert "The run is unfinished" in (out / "report.html").read_text()
     rc = subprocess.run([*RUN, "run", str(study), "--out", str(out), "--quiet", "--resume"],
                         capture_output=True, text=True, timeout=120).returncode
     assert rc == 0
     assert points_of(out) == points_of(ref)
+    assert "The run is unfinished" not in (out / "report.html").read_text()
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0
+    assert "unfinished" not in capsys.readouterr().err
     assert (out / "trials.csv").read_text().count("\n") == (ref / "trials.csv").read_text(
     ).count("\n")
 

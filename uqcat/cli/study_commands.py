@@ -203,6 +203,7 @@ def _add_report(p: argparse.ArgumentParser) -> None:
 
 @command("report", _add_report)
 def _report(args: argparse.Namespace) -> int:
+    from ..report import unfinished
     from ..study import analysis_problems, summarize, write_outputs
     from ..study.execution import FolderLock
 
@@ -215,6 +216,9 @@ def _report(args: argparse.Namespace) -> int:
         summary = summarize(out)
         paths = write_outputs(out, summary)
     print(f"report: {paths['report']}")
+    if short := unfinished(summary):
+        _err(f"uqcat: note: the run is unfinished ({short}); the report is of the trials "
+             f"recorded; `uqcat run STUDY --out {out} --resume` continues it")
     if problems := analysis_problems(summary):
         _err("uqcat: failed: " + "; ".join(problems))
         return EXIT_FAILED

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["build_report"]
+__all__ = ["build_report", "unfinished"]
 
 _CSS = """
 body{font-family:system-ui,sans-serif;max-width:1100px;margin:2em auto;padding:0 1em;color:#222}
@@ -111,6 +111,21 @@ def _target(names: Sequence[str]) -> str:
     return "nu" if "nu" in names else names[0]
 
 
+def unfinished(summary: Mapping[str, Any]) -> str | None:
+    """What a summary of an unfinished run lacks, or None for a finished one.
+
+    A Monte Carlo run's points record fewer exact trials than the study asks for until every
+    leg has run (``uqcat run ... --resume`` continues it); its statistics are those of the
+    trials recorded.
+    """
+    short = [p for p in summary["points"]
+             if p.get("n_planned") is not None and p["n_trials"] < p["n_planned"]]
+    if not short:
+        return None
+    return ", ".join(f"{p['n_trials']:,} of {p['n_planned']:,} trials at {p['label']}"
+                     for p in short)
+
+
 def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
                  figures: bool = True) -> Path:
     """Write ``figures/*.png`` and ``report.html`` into a results folder.
@@ -149,6 +164,10 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
     body.append(f"<h1>Study {html.escape(summary['study'])}</h1>")
     if st["study"].get("description"):
         body.append(f"<p>{html.escape(st['study']['description'])}</p>")
+    if short := unfinished(summary):
+        body.append(f"<p><strong>The run is unfinished</strong> ({html.escape(short)}): "
+                    "every figure below is of the trials recorded so far; <code>uqcat run "
+                    "... --resume</code> continues it.</p>")
     prov = [("seed", summary["seed"]), ("model", summary["model"]),
             ("analysis", summary["analysis"]), ("sweep points", len(points)),
             ("trials", summary["n_trials"]), ("failed trials", summary["n_failed"]),
@@ -402,7 +421,10 @@ def _sizing_html(p: Mapping[str, Any], target: str, summary: Mapping[str, Any], 
         out.append(figs.add(F.bootstrap_figure(boot), f"bootstrap-p{p['index']:03d}",
                             "Bootstrap distributions of the variance (Fig. 10)"))
     ms = sizing.get("msets")
-    if ms:
+    if ms and "unavailable" in ms:
+        out.append(f"<p>M = {ms['sets']} sets of N trials (Fig. 9): not yet, "
+                   f"{html.escape(ms['unavailable'])}.</p>")
+    elif ms:
         rows = [[n, sm, ss] for n, sm, ss in zip(ms["trials"], ms["spread_mean"],
                                                  ms["spread_std"], strict=True)]
         out.append(f"<p>M = {ms['sets']} sets of N trials ({html.escape(ms['source'])}): "

@@ -226,6 +226,8 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
         ok = data.status == "ok"
         point["n_trials"] = data.n_trials
         point["n_ok"] = int(ok.sum())
+        if a["method"] == "monte_carlo" and a.get("trials") is not None:
+            point["n_planned"] = int(a["trials"])  # more than n_trials: the run is unfinished
         why = [data.errors.get(int(i), "failed") for i in data.indices[~ok]]
         point["failures"] = dict(sorted(Counter(r.split(":", 1)[0] for r in why).items()))
         point["failure_examples"] = {k: next(r for r in why if r.split(":", 1)[0] == k)
@@ -354,9 +356,20 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
                                                          np.linspace(0, 1, 201)).tolist()})
             sizing["bootstrap"] = {"output": b["output"], "method": b["method"],
                                    "resamples": b["resamples"], "rows": rows}
-        if a.get("msets"):
-            ms = a["msets"]
-            if ms["source"] == "fresh" and "msets" in parts:
+        ms = a.get("msets")
+        fresh = bool(ms) and ms["source"] == "fresh" and "msets" in parts
+        if ms:  # an unfinished run may not have the trials its sets need yet
+            have = parts["msets"].n_trials if fresh else int(Y.shape[0])
+            need = ms["sets"] * (sum(ms["trials"]) if fresh else max(ms["trials"]))
+            if have < need:
+                sizing["msets"] = {"output": ms["output"], "sets": ms["sets"],
+                                   "trials": ms["trials"], "source": ms["source"],
+                                   "unavailable": f"{ms['sets']} sets of up to "
+                                   f"{max(ms['trials'])} trials need {need} trials, "
+                                   f"{have} recorded"}
+                ms = None
+        if ms:
+            if fresh:
                 d = parts["msets"]
                 y = d.Y[:, list(d.output_names).index(ms["output"])]
                 sets, start = [], 0
