@@ -344,7 +344,7 @@ def predicted_allocation(study: Study) -> dict[str, int] | None:
     """
     from ..model.batched_engine import DEFAULT_BATCH_SIZE
     from ..uq.multifidelity import allocate
-    from .multifidelity import fill_batches, model_names
+    from .multifidelity import model_names, trials_of_models
 
     mf = study.analysis.multifidelity
     if mf is None or study.analysis.method != "monte_carlo":
@@ -362,15 +362,9 @@ def predicted_allocation(study: Study) -> dict[str, int] | None:
     P = Z @ np.linalg.cholesky(C).T
     n0 = int(study.analysis.trials)  # type: ignore[arg-type]
     alloc = allocate(P, w, n_hi=n0, estimator=mf["estimator"], max_ratio=mf["max_ratio"])
-    pilot = min(int(mf["pilot"]), n0)
-    out = {}
-    for k, name in enumerate(names):
-        fixed = mf["models"][name]["trials"]
-        out[name] = (int(fixed) if fixed is not None
-                     else fill_batches(int(alloc.n[k + 1]), pilot, DEFAULT_BATCH_SIZE,
-                                       math.ceil(mf["max_ratio"] * n0)) if alloc.used[k]
-                     else pilot)
-    return out
+    return trials_of_models(alloc, {n: mf["models"][n]["trials"] for n in names},
+                            min(int(mf["pilot"]), n0), dict.fromkeys(names, DEFAULT_BATCH_SIZE),
+                            math.ceil(mf["max_ratio"] * n0))
 
 
 def low_cost_ratio(study: Study, name: str) -> float:

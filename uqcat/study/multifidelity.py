@@ -522,6 +522,27 @@ def pilot_chunk_size(low: Any, pilot: int) -> int | None:
     return -(-pilot // 2) if batch and 1 < pilot <= batch else None
 
 
+def trials_of_models(alloc: Any, fixed: Mapping[str, int | None], pilot: int,
+                     batches: Mapping[str, int | None], cap: int) -> dict[str, int]:
+    """The trials each low-fidelity model runs, from an allocation.
+
+    A model's fixed ``trials`` as given; an allocated one its trials of ``alloc``
+    (:func:`uqcat.uq.multifidelity.allocate`, models in the order of ``fixed``) with its
+    last batch filled (:func:`fill_batches`, ``batches`` by model, within ``cap``); one the
+    allocation leaves out, the pilot alone. The run and ``uqcat check``'s prediction both
+    count with this.
+    """
+    out = {}
+    for k, (name, given) in enumerate(fixed.items()):
+        if given is not None:
+            out[name] = int(given)
+        elif alloc.used[k]:
+            out[name] = fill_batches(int(alloc.n[k + 1]), pilot, batches[name], cap)
+        else:
+            out[name] = pilot
+    return out
+
+
 def fill_batches(n: int, pilot: int, batch: int | None, cap: int) -> int:
     """A batched model's allocated trials rounded up to fill its last batch.
 
@@ -610,16 +631,10 @@ def run_point(study: Any, point: Any, model: Any, out_dir: Path,
                             "4 paired successful runs of every model")
         alloc = allocate(pilots, w, n_hi=n0, estimator=cfg["estimator"],
                          max_ratio=cfg["max_ratio"])
-        sizes = {}
-        for k, name in enumerate(names):
-            if fixed[name] is not None:
-                sizes[name] = int(fixed[name])
-            elif alloc.used[k]:
-                sizes[name] = fill_batches(
-                    int(alloc.n[k + 1]), pilot, getattr(lows[name], "preferred_chunk_size", None),
-                    math.ceil(cfg["max_ratio"] * n0))
-            else:
-                sizes[name] = pilot
+        sizes = trials_of_models(
+            alloc, fixed, pilot,
+            {n: getattr(lows[n], "preferred_chunk_size", None) for n in names},
+            math.ceil(cfg["max_ratio"] * n0))
         set_meta(main, "mf_allocation", {
             "models": names, "n": [n0, *sizes.values()], "ratios": list(alloc.ratios),
             "used": list(alloc.used), "pilot_cost_ratios": measured, "cost_ratios": w,
