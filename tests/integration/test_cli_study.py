@@ -220,6 +220,22 @@ def test_a_report_of_an_unfinished_run_reports_what_it_has(tmp_path, capsys):
     assert "The run is unfinished" in html_text and "not yet, 4 sets" in html_text
 
 
+def test_a_report_of_an_unfinished_sobol_run_says_so(tmp_path, capsys):
+    """Half of a Sobol' design recorded: the indices are those of its complete base samples,
+    and the report says the run is unfinished."""
+    out = tmp_path / "r"
+    assert main(["run", str(ROOT / "studies" / "ishigami-sobol.toml"), "--out", str(out),
+                 "--quiet"]) == 0
+    full = points_of(out)[0]
+    assert full["n_trials"] == full["n_planned"] == 1024 * 5
+    with sqlite3.connect(out / "ledger-p000-sobol-inputs.sqlite") as con:
+        con.execute("DELETE FROM trials WHERE idx >= 2560")
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0
+    assert "the run is unfinished (2,560 of 5,120 trials" in capsys.readouterr().err
+    assert points_of(out)[0]["outputs"]["y"]["sobol"]["n_base"] == 512
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, sig, capsys):
     # 200 trials of 15 ms in chunks of 5: about 3 s, long enough to be interrupted

@@ -226,8 +226,12 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
         ok = data.status == "ok"
         point["n_trials"] = data.n_trials
         point["n_ok"] = int(ok.sum())
+        # the trials the study asks of this part; more than n_trials: the run is unfinished
         if a["method"] == "monte_carlo" and a.get("trials") is not None:
-            point["n_planned"] = int(a["trials"])  # more than n_trials: the run is unfinished
+            point["n_planned"] = int(a["trials"])
+        elif main_part.startswith("sobol-"):
+            plan = _sobol_plan(run, data, main_part)
+            point["n_planned"] = plan.n_base * plan.step
         why = [data.errors.get(int(i), "failed") for i in data.indices[~ok]]
         point["failures"] = dict(sorted(Counter(r.split(":", 1)[0] for r in why).items()))
         point["failure_examples"] = {k: next(r for r in why if r.split(":", 1)[0] == k)
@@ -472,18 +476,10 @@ def _complete(data: Any, n_rows: int, step: int) -> tuple[np.ndarray, np.ndarray
     return Y.reshape(-1, step, Y.shape[1]), ok.reshape(-1, step).all(axis=1)
 
 
-def _sobol_from_ledger(run: RunData, data: Any, low: Any, part: str, seed: int
-                       ) -> tuple[Any, dict[str, int]]:
-    """The indices of one grouping, and the base samples left out.
-
-    SALib's estimator, or the multifidelity one when the low-fidelity model's ledger
-    (``sobollo-<grouping>``) is there. A base sample with a failed row
-    (in either model) is left out whole and counted; None when fewer than 2 remain (3 pairs
-    for the multifidelity weights).
-    """
+def _sobol_plan(run: RunData, data: Any, part: str) -> Any:
+    """The :class:`~uqcat.uq.sobol.SobolPlan` a grouping's design was drawn with."""
     from ..model.error_space import group_labels
-    from ..uq.sampling import spawn
-    from ..uq.sobol import SobolPlan, sobol_analyze, sobol_analyze_mf
+    from ..uq.sobol import SobolPlan
 
     a = run.study["analysis"]
     grouping = part[len("sobol-"):]
@@ -503,6 +499,24 @@ def _sobol_from_ledger(run: RunData, data: Any, low: Any, part: str, seed: int
         plan = SobolPlan(input_names=names, n_base=int(a["samples"]),
                          calc_second_order=bool(a["second_order"]), groups=groups,
                          factors=factors)
+    return plan
+
+
+def _sobol_from_ledger(run: RunData, data: Any, low: Any, part: str, seed: int
+                       ) -> tuple[Any, dict[str, int]]:
+    """The indices of one grouping, and the base samples left out.
+
+    SALib's estimator, or the multifidelity one when the low-fidelity model's ledger
+    (``sobollo-<grouping>``) is there. A base sample with a failed row
+    (in either model) is left out whole and counted; None when fewer than 2 remain (3 pairs
+    for the multifidelity weights).
+    """
+    from ..uq.sampling import spawn
+    from ..uq.sobol import sobol_analyze, sobol_analyze_mf
+
+    a = run.study["analysis"]
+    grouping = part[len("sobol-"):]
+    plan = _sobol_plan(run, data, part)
     rng = spawn(seed, f"sobol/analyze/{grouping}")
     kw = dict(conf_level=a["conf_level"], n_resamples=a["resamples"], rng=rng,
               output_names=data.output_names)
