@@ -218,6 +218,18 @@ def test_a_report_of_an_unfinished_run_reports_what_it_has(tmp_path, capsys):
     assert "spread_mean" in full["sizing"]["msets"]
     html_text = (out / "report.html").read_text()
     assert "The run is unfinished" in html_text and "not yet, 4 sets" in html_text
+    # while a run holds the folder, its progress is reported elsewhere, the folder untouched
+    from uqcat.study.execution import FolderLock
+
+    (out / "summary.json").unlink()
+    with FolderLock(out):
+        assert main(["report", str(out)]) == 2
+        assert f"uqcat report {out} --to FOLDER" in capsys.readouterr().err
+        assert main(["report", str(out), "--to", str(tmp_path / "progress")]) == 0
+        assert main(["report", str(out), "--to", str(out)]) == 2
+    assert not (out / "summary.json").exists()
+    assert points_of(tmp_path / "progress") == [point]
+    assert "The run is unfinished" in (tmp_path / "progress" / "report.html").read_text()
 
 
 def test_a_report_of_an_unfinished_sobol_run_says_so(tmp_path, capsys):

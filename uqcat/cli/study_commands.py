@@ -199,6 +199,10 @@ def _run(args: argparse.Namespace) -> int:
 def _add_report(p: argparse.ArgumentParser) -> None:
     """Rebuild summary.json, trials.csv, the figures and report.html from the ledgers."""
     p.add_argument("dir", help="results folder of a run")
+    p.add_argument("--to", metavar="FOLDER",
+                   help="write the summary, trials.csv, figures and report.html into FOLDER "
+                   "instead, reading the run's ledgers without touching them: the progress "
+                   "of a run that is still going")
 
 
 @command("report", _add_report)
@@ -212,9 +216,20 @@ def _report(args: argparse.Namespace) -> int:
         raise InputError(f"{out}: no such results folder")
     if not any(out.glob("ledger-p*.sqlite")):
         raise InputError(f"{out}: holds no ledger of a run (ledger-p*.sqlite)")
-    with FolderLock(out):  # not while a run writes there
+    if args.to is not None:  # the ledgers read only (a run may be writing them)
+        to = Path(args.to)
+        if to.resolve() == out.resolve():
+            raise InputError(f"--to {to}: the run's own folder; leave --to out to write there")
+        if any(to.glob("ledger-p*.sqlite")):
+            raise InputError(f"--to {to}: holds the ledgers of a run; choose another folder")
+        to.mkdir(parents=True, exist_ok=True)
         summary = summarize(out)
-        paths = write_outputs(out, summary)
+        paths = write_outputs(to, summary, source=out)
+    else:
+        with FolderLock(out, busy=f"wait for it to end, or write a report of its progress "
+                        f"elsewhere: uqcat report {out} --to FOLDER"):  # not while it writes
+            summary = summarize(out)
+            paths = write_outputs(out, summary)
     print(f"report: {paths['report']}")
     if short := unfinished(summary):
         _err(f"uqcat: note: the run is unfinished ({short}); the report is of the trials "

@@ -45,8 +45,8 @@ class FolderLock:
 
     ``flock`` on ``<folder>/.uqcat.lock``: the kernel releases it when the process ends,
     however it ends (a killed run never leaves it stuck); the file holds the pid of the
-    holder, for the message of a refused run. Where ``fcntl`` does not exist the lock is a
-    no-op.
+    holder, for the message of a refused run, which ends with ``busy`` (what to do instead).
+    Where ``fcntl`` does not exist the lock is a no-op.
 
     Raises
     ------
@@ -54,7 +54,8 @@ class FolderLock:
         When another process holds the folder, or the lock file cannot be written.
     """
 
-    def __init__(self, folder: Path) -> None:
+    def __init__(self, folder: Path, *,
+                 busy: str = "wait for it to end or choose another --out") -> None:
         self.path = folder / LOCK_NAME
         try:
             self._file = open(self.path, "a+")  # held until release()
@@ -72,8 +73,7 @@ class FolderLock:
             holder = self._file.read().strip() or "unknown"
             self._file.close()
             raise StudyError(f"{folder}: another uqcat process (pid {holder}) is using this "
-                             "results folder; wait for it to end or choose another "
-                             "--out") from None
+                             f"results folder; {busy}") from None
         self._file.seek(0)
         self._file.truncate()
         self._file.write(f"{os.getpid()}\n")

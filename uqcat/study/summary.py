@@ -665,13 +665,19 @@ def compare_runs(folders: Sequence[str | os.PathLike[str]], *, output: str = "nu
 
 
 def write_outputs(out: str | os.PathLike[str], summary: Mapping[str, Any] | None = None,
-                  *, figures: bool = True) -> dict[str, Path]:
-    """Write ``summary.json``, ``trials.csv``, the figures and ``report.html`` into ``out``."""
+                  *, figures: bool = True, source: str | os.PathLike[str] | None = None
+                  ) -> dict[str, Path]:
+    """Write ``summary.json``, ``trials.csv``, the figures and ``report.html`` into ``out``.
+
+    From the ledgers in ``source`` (default ``out``), of which ``summary`` is the summary
+    (made from them when not given).
+    """
     from ..report import build_report
 
     out_dir = Path(out)
-    summary = summary if summary is not None else summarize(out_dir)
-    run = read_run(out_dir)
+    src = Path(source) if source is not None else out_dir
+    summary = summary if summary is not None else summarize(src)
+    run = read_run(src)
     paths = {"summary": out_dir / "summary.json", "trials": out_dir / "trials.csv"}
     paths["summary"].write_text(json.dumps(dict(summary), indent=1, allow_nan=False))
     _write_csv(run, paths["trials"])
