@@ -1,0 +1,99 @@
+"""The batched engine with its per-trial state in float32: time and outputs against float64.
+
+The engine's time loop streams three arrays of the catenary's rows times the batch (the
+solution ``Y``, ``K_eff u`` and the mass product's ``W``; 12 MB each for 64 trials on the
+20-span benchmark) through memory every step, while the factor it reads is shared by the
+batch. Held in float32 those arrays move half the bytes; the kernels still accumulate in
+float64 (numba compiles them again for the float32 arrays). This script runs the same
+installed catenaries of scenario (d) through both, alternated in one process, and prints
+each variant's time and how far its outputs move (docs/fast.md, "The state in float32").
+
+    python benchmarks/batched_float32.py [--spans 20] [--trials 64] [--rounds 1]
+
+The float32 variant is built here by rewriting the engine's ``_integrate`` (four
+allocations); it is an experiment, not an option of the engine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+
+import uqcat.model.batched_engine as be
+from uqcat.catenary.spec import vary
+from uqcat.model.error_space import error_space
+from uqcat.model.files import load_catenary, load_pantograph
+
+ROOT = Path(__file__).resolve().parents[1]
+#: the arrays of the batch's state, allocated as float32 instead
+CASTS = (("KU = self._keff @ U", "KU = (self._keff @ U).astype(STATE_DTYPE)"),
+         ("Y = U.copy()", "Y = U.astype(STATE_DTYPE)"),
+         ("W = (tm - zy) * U[:n]", "W = ((tm - zy) * U[:n]).astype(STATE_DTYPE)"),
+         ("ZR = np.zeros((self._ring, B))", "ZR = np.zeros((self._ring, B), dtype=STATE_DTYPE)"))
+
+
+def float32_integrate():
+    """``BatchedEngine._integrate`` with the batch's state arrays in float32."""
+    src = textwrap.dedent(inspect.getsource(be.BatchedEngine._integrate))
+    for old, new in CASTS:
+        if old not in src:
+            raise SystemExit(f"the engine changed: {old!r} is no longer in _integrate")
+        src = src.replace(old, new)
+    namespace = dict(vars(be), STATE_DTYPE=np.float32)
+    exec(src, namespace)  # the engine's own source, four allocations changed
+    return namespace["_integrate"]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--spans", type=int, default=20)
+    ap.add_argument("--trials", type=int, default=64, help="one batch of this many")
+    ap.add_argument("--rounds", type=int, default=1, help="alternations of the two")
+    ap.add_argument("--seed", type=int, default=3)
+    args = ap.parse_args()
+
+    cat = load_catenary(ROOT / "models/catenary/benchmark.toml")
+    if args.spans != 20:
+        cat = vary(cat, n_spans=args.spans)
+    panto = load_pantograph(ROOT / "models/pantograph/benchmark.toml")
+    engine = be.BatchedEngine.build(cat, panto, speed_kmh=300.0, uplift_n=168.47)
+    space = error_space(cat, {"dropper_length": 6.6e-3, "support_height": 0.02})
+    X = space.from_unit(np.random.default_rng(args.seed).random((args.trials,
+                                                                  space.n_inputs)))
+    devs = [space.deviations(x) for x in X]
+    variants = {"float64": be.BatchedEngine._integrate, "float32": float32_integrate()}
+    # compile the float32 specialisations first (numba caches them)
+    small_cat = vary(cat, n_spans=2)
+    small = be.BatchedEngine.build(small_cat, panto, speed_kmh=300.0, uplift_n=168.47)
+    small_space = error_space(small_cat, {"dropper_length": 6.6e-3})
+    be.BatchedEngine._integrate = variants["float32"]
+    small.run([small_space.deviations(np.zeros(small_space.n_inputs))])
+    out, times = {}, {k: [] for k in variants}
+    try:
+        for r in range(args.rounds):
+            for name, fn in variants.items():
+                be.BatchedEngine._integrate = fn
+                t0 = time.perf_counter()
+                out[name] = engine.run(devs, batch_size=args.trials)
+                times[name].append(time.perf_counter() - t0)
+                print(f"round {r}: {name} {times[name][-1]:.1f} s, "
+                      f"{times[name][-1] / args.trials:.3f} s a trial", flush=True)
+    finally:
+        be.BatchedEngine._integrate = variants["float64"]
+    best = {k: min(v) for k, v in times.items()}
+    print(f"{args.trials} trials of scenario (d) on {args.spans} spans in one batch: float32 "
+          f"{best['float32'] / best['float64']:.3f} of float64's time (best of {args.rounds})")
+    for k in ("nu", "dz_max_mm", "f_max_n", "f_std_n"):
+        a, b = np.asarray(out["float64"][k]), np.asarray(out["float32"][k])
+        print(f"{k}: largest change {np.max(np.abs(b - a)):.3g}, median "
+              f"{np.median(np.abs(b - a)):.3g}, against a spread of {a.std(ddof=1):.3g} "
+              f"(correlation {np.corrcoef(a, b)[0, 1]:.7f})")
+
+
+if __name__ == "__main__":
+    main()
