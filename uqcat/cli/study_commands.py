@@ -219,7 +219,8 @@ def _report(args: argparse.Namespace) -> int:
     if args.to is not None:  # the ledgers read only (a run may be writing them)
         to = Path(args.to)
         if to.resolve() == out.resolve():
-            raise InputError(f"--to {to}: the run's own folder; leave --to out to write there")
+            raise InputError(f"--to {to}: is the run's own folder; without --to the report "
+                             "is written there")
         if any(to.glob("ledger-p*.sqlite")):
             raise InputError(f"--to {to}: holds the ledgers of a run; choose another folder")
         to.mkdir(parents=True, exist_ok=True)
