@@ -250,8 +250,9 @@ def test_a_report_of_an_unfinished_sobol_run_says_so(tmp_path, capsys):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, sig, capsys):
-    # 200 trials of 15 ms in chunks of 5: about 3 s, long enough to be interrupted
-    study = mc_study(tmp_path, trials=200, sleep=0.015, chunk=5, source="sample")
+    # 400 trials of 15 ms in chunks of 5: about 6 s, long enough to be interrupted even on
+    # a loaded machine (with 200, a starved test process once saw the run end first)
+    study = mc_study(tmp_path, trials=400, sleep=0.015, chunk=5, source="sample")
     ref = tmp_path / "ref"
     assert main(["run", str(study), "--out", str(ref), "--quiet"]) == 0
     out = tmp_path / "cut"
@@ -265,7 +266,7 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, sig, capsys):
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     done = _committed(ledger)
-    assert 20 <= done < 200
+    assert 20 <= done < 400
     if sig == signal.SIGINT:
         assert proc.returncode == 130
         assert "interrupted" in err and "--resume" in err and "Traceback" not in err
@@ -275,9 +276,9 @@ def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, sig, capsys):
     # a report of the trials so far says the run is unfinished, and by how much
     capsys.readouterr()
     assert main(["report", str(out)]) == 0
-    assert f"the run is unfinished ({done:,} of 200 trials" in capsys.readouterr().err
+    assert f"the run is unfinished ({done:,} of 400 trials" in capsys.readouterr().err
     point = strict_json(out / "summary.json")["points"][0]
-    assert (point["n_trials"], point["n_planned"]) == (done, 200)
+    assert (point["n_trials"], point["n_planned"]) == (done, 400)
     assert "The run is unfinished" in (out / "report.html").read_text()
     rc = subprocess.run([*RUN, "run", str(study), "--out", str(out), "--quiet", "--resume"],
                         capture_output=True, text=True, timeout=120).returncode
