@@ -227,6 +227,9 @@ def test_a_report_of_an_unfinished_run_reports_what_it_has(tmp_path, capsys):
         assert f"uqcat report {out} --to FOLDER" in capsys.readouterr().err
         assert main(["report", str(out), "--to", str(tmp_path / "progress")]) == 0
         assert main(["report", str(out), "--to", str(out)]) == 2
+        (tmp_path / "a-file").write_text("")
+        assert main(["report", str(out), "--to", str(tmp_path / "a-file")]) == 2
+        assert "--to" in capsys.readouterr().err
     assert not (out / "summary.json").exists()
     assert points_of(tmp_path / "progress") == [point]
     assert "The run is unfinished" in (tmp_path / "progress" / "report.html").read_text()

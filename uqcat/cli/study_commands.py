@@ -223,7 +223,10 @@ def _report(args: argparse.Namespace) -> int:
                              "is written there")
         if any(to.glob("ledger-p*.sqlite")):
             raise InputError(f"--to {to}: holds the ledgers of a run; choose another folder")
-        to.mkdir(parents=True, exist_ok=True)
+        try:
+            to.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"--to {to}: cannot be made a folder ({exc.strerror})") from None
         summary = summarize(out)
         paths = write_outputs(to, summary, source=out)
     else:
