@@ -8,6 +8,7 @@ its own bookkeeping and holds each grouping's table and the run counts.
 from __future__ import annotations
 
 import json
+import sqlite3
 
 from conftest import CATENARY_FILE, PANTOGRAPH_FILE
 
@@ -43,7 +44,7 @@ workers = 2
 """
 
 
-def test_two_groupings_are_summarised(tmp_path):
+def test_two_groupings_are_summarised(tmp_path, capsys):
     study = tmp_path / "sobol.toml"
     study.write_text(STUDY)
     out = tmp_path / "out"
@@ -58,3 +59,17 @@ def test_two_groupings_are_summarised(tmp_path):
                                          | set(nu["sobol_by"]["span"]["first"]))
     assert nu["sobol"]["n_base"] == 2
     assert nu["sobol"]["n_evaluations"] == 2 * (2 + 2) + 2 * (3 + 2)
+    # every grouping's runs count towards the point's trials and its plan
+    point = summary["points"][0]
+    assert point["n_trials"] == point["n_planned"] == nu["sobol"]["n_evaluations"]
+
+    # the second grouping cut to one base sample of two: the run is unfinished, though its
+    # first grouping is whole
+    with sqlite3.connect(out / "ledger-p000-sobol-span.sqlite") as con:
+        con.execute("DELETE FROM trials WHERE idx >= 5")  # one base sample, 3 + 2 runs
+    capsys.readouterr()
+    assert main(["report", str(out)]) == 0
+    assert "the run is unfinished (13 of 18 trials" in capsys.readouterr().err
+    point = json.loads((out / "summary.json").read_text())["points"][0]
+    assert point["sobol_failed"] == ["sobol-span"]  # one base sample gives no indices
+    assert set(point["outputs"]["nu"]["sobol_by"]) == {"type"}

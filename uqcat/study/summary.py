@@ -229,9 +229,8 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
         # the trials the study asks of this part; more than n_trials: the run is unfinished
         if a["method"] == "monte_carlo" and a.get("trials") is not None:
             point["n_planned"] = int(a["trials"])
-        elif main_part.startswith("sobol-"):
-            plan = _sobol_plan(run, data, main_part)
-            point["n_planned"] = plan.n_base * plan.step
+        elif main_part.startswith("sobol-"):  # every grouping's design, those not begun too
+            point["n_trials"], point["n_planned"] = _sobol_progress(run, parts, data)
         why = [data.errors.get(int(i), "failed") for i in data.indices[~ok]]
         point["failures"] = dict(sorted(Counter(r.split(":", 1)[0] for r in why).items()))
         point["failure_examples"] = {k: next(r for r in why if r.split(":", 1)[0] == k)
@@ -478,28 +477,49 @@ def _complete(data: Any, n_rows: int, step: int) -> tuple[np.ndarray, np.ndarray
 
 def _sobol_plan(run: RunData, data: Any, part: str) -> Any:
     """The :class:`~uqcat.uq.sobol.SobolPlan` a grouping's design was drawn with."""
+    from ..uq.sobol import SobolPlan
+
+    stored = data.metadata.get("sobol_plan")
+    if stored is not None:  # the plan the design was drawn with
+        return SobolPlan.from_dict(json.loads(stored))
+    # a ledger written before the plan was stored: rebuilt from the names
+    return _sobol_plan_of(run, tuple(data.input_names), part[len("sobol-"):])
+
+
+def _sobol_plan_of(run: RunData, names: tuple[str, ...], grouping: str) -> Any:
+    """The plan of ``grouping`` on the inputs ``names``, from the study's definition."""
     from ..model.error_space import group_labels
     from ..uq.sobol import SobolPlan
 
     a = run.study["analysis"]
-    grouping = part[len("sobol-"):]
-    stored = data.metadata.get("sobol_plan")
-    if stored is not None:  # the plan the design was drawn with
-        plan = SobolPlan.from_dict(json.loads(stored))
-    else:  # a ledger written before the plan was stored: rebuilt from the names
-        names = tuple(data.input_names)
-        if grouping == "inputs":
-            groups = None
-        elif grouping == "table":
-            owner = {m: g for g, ms in a["group_table"].items() for m in ms}
-            groups = tuple(owner[n] for n in names)
-        else:
-            groups = tuple(group_labels(names, grouping))
-        factors = tuple(dict.fromkeys(groups)) if groups is not None else names
-        plan = SobolPlan(input_names=names, n_base=int(a["samples"]),
-                         calc_second_order=bool(a["second_order"]), groups=groups,
-                         factors=factors)
-    return plan
+    if grouping == "inputs":
+        groups = None
+    elif grouping == "table":
+        owner = {m: g for g, ms in a["group_table"].items() for m in ms}
+        groups = tuple(owner[n] for n in names)
+    else:
+        groups = tuple(group_labels(names, grouping))
+    factors = tuple(dict.fromkeys(groups)) if groups is not None else names
+    return SobolPlan(input_names=names, n_base=int(a["samples"]),
+                     calc_second_order=bool(a["second_order"]), groups=groups,
+                     factors=factors)
+
+
+def _sobol_progress(run: RunData, parts: Mapping[str, Any], data: Any) -> tuple[int, int]:
+    """Trials recorded and planned over every grouping of a Sobol' point (the exact model's).
+
+    A grouping not begun yet (no ledger) counts with its plan from the study's definition on
+    the inputs of ``data``, a ledger of the point.
+    """
+    recorded = planned = 0
+    for grouping in run.study["analysis"].get("groups", []):
+        part = f"sobol-{grouping}"
+        d = parts.get(part)
+        plan = (_sobol_plan(run, d, part) if d is not None
+                else _sobol_plan_of(run, tuple(data.input_names), grouping))
+        recorded += d.n_trials if d is not None else 0
+        planned += plan.n_base * plan.step
+    return recorded, planned
 
 
 def _sobol_from_ledger(run: RunData, data: Any, low: Any, part: str, seed: int
