@@ -9,6 +9,7 @@ installed catenaries of scenario (d) through both, alternated in one process, an
 each variant's time and how far its outputs move (docs/fast.md, "The state in float32").
 
     python benchmarks/batched_float32.py [--spans 20] [--trials 64] [--rounds 1]
+        [--element-length 1.2 --dt 2e-3]
 
 The float32 variant is built here by rewriting the engine's ``_integrate`` (four
 allocations); it is an experiment, not an option of the engine.
@@ -55,13 +56,18 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=64, help="one batch of this many")
     ap.add_argument("--rounds", type=int, default=1, help="alternations of the two")
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--element-length", type=float, default=None,
+                    help="the engine's element length [m] (the catenary's if omitted)")
+    ap.add_argument("--dt", type=float, default=1e-3, help="the engine's time step [s]")
     args = ap.parse_args()
 
     cat = load_catenary(ROOT / "models/catenary/benchmark.toml")
     if args.spans != 20:
         cat = vary(cat, n_spans=args.spans)
+    if args.element_length is not None:
+        cat = vary(cat, element_length=args.element_length)
     panto = load_pantograph(ROOT / "models/pantograph/benchmark.toml")
-    engine = be.BatchedEngine.build(cat, panto, speed_kmh=300.0, uplift_n=168.47)
+    engine = be.BatchedEngine.build(cat, panto, speed_kmh=300.0, uplift_n=168.47, dt=args.dt)
     space = error_space(cat, {"dropper_length": 6.6e-3, "support_height": 0.02})
     X = space.from_unit(np.random.default_rng(args.seed).random((args.trials,
                                                                   space.n_inputs)))
@@ -86,7 +92,8 @@ def main() -> None:
     finally:
         be.BatchedEngine._integrate = variants["float64"]
     best = {k: min(v) for k, v in times.items()}
-    print(f"{args.trials} trials of scenario (d) on {args.spans} spans in one batch: float32 "
+    print(f"{args.trials} trials of scenario (d) on {args.spans} spans, {cat.element_length:g} m "
+          f"elements and a {args.dt * 1e3:g} ms step, in one batch: float32 "
           f"{best['float32'] / best['float64']:.3f} of float64's time (best of {args.rounds})")
     for k in ("nu", "dz_max_mm", "f_max_n", "f_std_n"):
         a, b = np.asarray(out["float64"][k]), np.asarray(out["float32"][k])

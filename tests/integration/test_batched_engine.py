@@ -111,9 +111,16 @@ def test_the_arm_margin_is_the_stiffness_change_against_the_mass_term():
     np.testing.assert_allclose(arm_margin(dk, mass, dt), [0.5, 0.0, 0.5], atol=1e-12)
 
 
-def test_a_trial_with_unstable_arm_corrections_has_no_outputs(small, monkeypatch):
-    """Flagged before its loop is trusted (ARM_MARGIN_LIMIT): its outputs NaN, the others
-    unchanged; the small model's trials have margins well below the limit."""
+def _exact_on_the_mesh(cat, panto, dev):
+    from uqcat.model.simulation import simulate
+
+    return simulate(cat, panto, **OPERATION, deviations=dev).metrics
+
+
+def test_a_trial_with_unstable_arm_corrections_is_run_by_the_exact_solver(small, monkeypatch):
+    """Flagged before its loop is trusted (ARM_MARGIN_LIMIT): the exact solver on the
+    engine's mesh and step gives its outputs, close to what the engine would have given,
+    the others unchanged; the small model's trials have margins well below the limit."""
     import uqcat.model.batched_engine as be
 
     cat, panto = small
@@ -125,13 +132,19 @@ def test_a_trial_with_unstable_arm_corrections_has_no_outputs(small, monkeypatch
     monkeypatch.setattr(be, "ARM_MARGIN_LIMIT", float(np.median(margins)) * (1 + 1e-9))
     out = engine.run(devs)
     high = margins >= be.ARM_MARGIN_LIMIT
-    assert engine.last_run.n_unstable == high.sum() == 1
+    assert engine.last_run.n_unstable == high.sum() == engine.last_run.n_exact == 1
+    assert engine.last_run.exact_s > 0
+    (j,) = np.flatnonzero(high)
+    exact = _exact_on_the_mesh(cat, panto, devs[j])
     for name in OUTPUTS:
-        assert np.isnan(out[name][high]).all(), name
+        assert out[name][j] == exact[name], name
         np.testing.assert_array_equal(out[name][~high], good[name][~high], err_msg=name)
+    assert out["nu"][j] != good["nu"][j]
+    assert abs(out["nu"][j] - good["nu"][j]) < 2e-3  # the engine's own scatter: 2e-4
+    assert engine.last_run.n_dropper_slack_steps[j] > 0
 
 
-def test_a_diverged_trial_has_no_outputs(small, monkeypatch):
+def test_a_diverged_trial_is_run_by_the_exact_solver(small, monkeypatch):
     import uqcat.model.batched_engine as be
 
     cat, panto = small
@@ -141,7 +154,30 @@ def test_a_diverged_trial_has_no_outputs(small, monkeypatch):
     monkeypatch.setattr(be, "diverged", lambda force, arm, state: np.arange(
         force.shape[1]) == 1)
     out = engine.run(devs)
-    assert engine.last_run.n_diverged == 1
+    assert engine.last_run.n_diverged == engine.last_run.n_exact == 1
+    exact = _exact_on_the_mesh(cat, panto, devs[1])
+    for name in OUTPUTS:
+        assert out[name][1] == exact[name], name
+        np.testing.assert_array_equal(out[name][[0, 2]], good[name][[0, 2]], err_msg=name)
+
+
+def test_a_trial_the_exact_solver_cannot_run_either_has_no_outputs(small, monkeypatch):
+    import uqcat.model.batched_engine as be
+    import uqcat.model.simulation as sim
+
+    cat, panto = small
+    engine = BatchedEngine.build(cat, panto, **OPERATION)
+    devs = _deviations(cat, 3, seed=4)
+    good = engine.run(devs)
+    monkeypatch.setattr(be, "diverged", lambda force, arm, state: np.arange(
+        force.shape[1]) == 1)
+
+    def fails(*args, **kwargs):
+        raise RuntimeError("step 12: active set not found")
+
+    monkeypatch.setattr(sim, "simulate", fails)
+    out = engine.run(devs)
+    assert engine.last_run.n_diverged == 1 and engine.last_run.n_exact == 0
     for name in OUTPUTS:
         assert np.isnan(out[name][1]), name  # the runner records a failed trial
         np.testing.assert_array_equal(out[name][[0, 2]], good[name][[0, 2]], err_msg=name)

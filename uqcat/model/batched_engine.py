@@ -37,8 +37,9 @@ What stays per trial:
   as the difference from the nominal operator, applied as a force on the right-hand side
   (``-dK (u + beta_r v)``, stiffness and its Rayleigh damping; ``F_{n+1}`` extrapolated
   linearly from the two previous steps, which is stable while ``dK`` stays below the mass
-  term ``4 M / dt^2`` of the dofs it acts on: :func:`arm_margin`, and a trial beyond it
-  fails, :data:`ARM_MARGIN_LIMIT`);
+  term ``4 M / dt^2`` of the dofs it acts on: :func:`arm_margin`; a trial beyond it,
+  :data:`ARM_MARGIN_LIMIT`, is solved by the exact solver on the engine's mesh and step
+  instead, as is a trial whose loop left the physical range, :func:`diverged`);
 * its contact and slack-dropper problem, solved exactly with the trial's dropper stiffness
   and tensions (active set as :func:`uqcat.dynamics.lcp.solve_active_set`).
 
@@ -109,13 +110,14 @@ DEFAULT_RESPONSE_RTOL = 1e-10
 #: contact wire under the pantograph (about 0.1 m). The operator corrections are applied
 #: explicitly (module docstring); on a steady arm tilted far from the nominal one (scenario
 #: (c'), 5 of 5,229 trials on 1.2 m and 2 ms, ``docs/reproduction.md``) that can grow
-#: without bound (:data:`ARM_MARGIN_LIMIT` says when), and such a trial's outputs are NaN (a
-#: failed trial), not numbers.
+#: without bound (:data:`ARM_MARGIN_LIMIT` says when). Such a trial is run again by the
+#: exact solver on the engine's mesh and step (:meth:`BatchedEngine.run`), whose implicit
+#: operator has no such limit; its outputs are NaN (a failed trial) only if that fails too.
 DIVERGED_M = 1.0
 
 
 #: A trial whose steady-arm correction exceeds this margin (:func:`arm_margin`) is unstable
-#: in the engine's explicit treatment and fails without its outputs. For Newmark's average
+#: in the engine's explicit treatment and is solved by the exact solver. For Newmark's average
 #: acceleration with a stiffness change ``dk`` applied explicitly (``g_{n+1}`` extrapolated
 #: linearly), one degree of freedom of mass ``m`` is stable while ``dk <= 4 m / dt^2``.
 #: Measured on the coarse engine (1.2 m, 2 ms) in scenario (c'): the margin of the five
@@ -703,13 +705,16 @@ class BatchedRun:
     n_static_fallbacks : int
         Trials whose Newton static state did not converge and were solved exactly.
     n_diverged : int
-        Trials whose time loop diverged (:func:`diverged`); their outputs are NaN.
+        Trials whose time loop diverged (:func:`diverged`).
     n_unstable : int
         Trials whose steady-arm corrections were unstable (:func:`arm_margin` at least
-        :data:`ARM_MARGIN_LIMIT`); their outputs are NaN.
-    statics_s, dynamics_s, metrics_s, setup_s : float
-        Time [s] spent on the static states, the time loops, the outputs and the engine's
-        set-up.
+        :data:`ARM_MARGIN_LIMIT`).
+    n_exact : int
+        Of those (diverged or unstable), the trials the exact solver then ran on the engine's
+        mesh and step; the rest failed too, their outputs NaN.
+    statics_s, dynamics_s, metrics_s, exact_s, setup_s : float
+        Time [s] spent on the static states, the time loops, the outputs, the exact
+        solver's runs and the engine's set-up.
     n_contact_loss_steps : ndarray of int, shape (n_trials,)
         Steps after the first with a contact force of zero.
     n_dropper_slack_steps : ndarray of int, shape (n_trials,)
@@ -723,9 +728,11 @@ class BatchedRun:
     n_static_fallbacks: int = 0
     n_diverged: int = 0
     n_unstable: int = 0
+    n_exact: int = 0
     statics_s: float = 0.0
     dynamics_s: float = 0.0
     metrics_s: float = 0.0
+    exact_s: float = 0.0
     setup_s: float = 0.0
     n_contact_loss_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     n_dropper_slack_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
@@ -1124,7 +1131,10 @@ class BatchedEngine:
         """Every output of ``error_space.OUTPUTS`` for each trial, shape (n_trials,) each.
 
         The trials are advanced ``batch_size`` at a time; :attr:`last_run` holds the
-        counters and timings afterwards.
+        counters and timings afterwards. A trial the engine cannot carry (its steady-arm
+        corrections unstable, :func:`arm_margin`, or its loop diverged, :func:`diverged`)
+        is run by the exact solver on the engine's mesh and step instead; its outputs are
+        NaN, a failed trial, only if that fails too.
 
         Parameters
         ----------
@@ -1178,9 +1188,21 @@ class BatchedEngine:
             t0 = time.perf_counter()
             for j in range(b - a):
                 i = a + j
-                if traj.diverged[j] or unstable[j]:  # its outputs stay NaN: a failed trial
+                if traj.diverged[j] or unstable[j]:
                     info.n_diverged += int(traj.diverged[j])
                     info.n_unstable += int(unstable[j])
+                    t1 = time.perf_counter()
+                    exact = self._exact_trial(deviations[i])
+                    info.exact_s += time.perf_counter() - t1
+                    t0 += time.perf_counter() - t1  # not the outputs' time
+                    if exact is None:  # its outputs stay NaN: a failed trial
+                        continue
+                    info.n_exact += 1
+                    m, force, slack = exact
+                    for name in OUTPUTS:
+                        out[name][i] = m[name]
+                    info.n_contact_loss_steps[i] = np.count_nonzero(force[1:] <= 0.0)
+                    info.n_dropper_slack_steps[i] = np.count_nonzero(slack[1:])
                     continue
                 tr = SimpleNamespace(x=self.x, contact_force=traj.force[:, j],
                                      steady_arm_uplift=traj.arm_max[None, :, j])
@@ -1196,6 +1218,28 @@ class BatchedEngine:
             info.metrics_s += time.perf_counter() - t0
         self.last_run = info
         return out
+
+    def _exact_trial(self, deviation: Deviations
+                     ) -> tuple[dict[str, float], np.ndarray, np.ndarray] | None:
+        """One trial by the exact solver on the engine's mesh and step, or None if it fails.
+
+        For a trial the engine's explicit operator corrections cannot carry (an unstable
+        steady arm, a diverged loop): the exact solver's operator is the trial's own, solved
+        implicitly. Returns the outputs, the contact force [N] and the slack droppers of
+        each step, or None if that run raises or its outputs are not finite.
+        """
+        from uqcat.model.simulation import simulate
+
+        try:
+            res = simulate(self.catenary, self.pantograph_model, speed_kmh=self.speed_kmh,
+                           uplift_n=self.uplift_n, solver=EXACT_SOLVER, dt=self.dt,
+                           deviations=deviation)
+        except (ArithmeticError, RuntimeError, ValueError, np.linalg.LinAlgError):
+            return None
+        m = dict(res.metrics)
+        if not all(np.isfinite(v) for v in m.values()):
+            return None
+        return m, res.trajectory.contact_force, res.trajectory.dropper_slack
 
     def margins(self, ts: TrialStatics) -> np.ndarray:
         """Each trial's steady-arm stability margin (:func:`arm_margin`), shape (B,)."""

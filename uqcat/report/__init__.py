@@ -115,7 +115,7 @@ def unfinished(summary: Mapping[str, Any]) -> str | None:
     """What a summary of an unfinished run lacks, or None for a finished one.
 
     A run's points record fewer trials than the study asks for (``n_planned``: a Monte Carlo
-    run's exact trials, a Sobol' run's first design) until every leg has run (``uqcat run
+    run's exact trials, a Sobol' run's designs of every grouping) until every leg has run (``uqcat run
     ... --resume`` continues it); its statistics are those of the trials recorded.
     """
     short = [p for p in summary["points"]
