@@ -38,6 +38,48 @@ def half_bandwidth(A: sp.spmatrix) -> int:
     return int(np.max(np.abs(coo.row - coo.col)))
 
 
+def band_scatter(A: sp.csr_matrix, keep: np.ndarray, kd: int) -> tuple[np.ndarray, np.ndarray]:
+    """Where the stored entries of ``A`` go in the upper band storage of ``A[keep][:, keep]``.
+
+    For a matrix assembled again and again on one sparsity pattern (a tangent stiffness in
+    Newton's method), the band of its submatrix is then one gather and one scatter,
+    ``ab.ravel()[dst] = A.data[src]``, instead of a slice and ``kd + 1`` diagonals.
+
+    Parameters
+    ----------
+    A : csr_matrix, shape (n, n)
+        In canonical format (one stored entry per position); only its pattern is read.
+    keep : ndarray of int, shape (m,)
+        The rows and columns of the submatrix, increasing.
+    kd : int
+        The submatrix's half bandwidth.
+
+    Returns
+    -------
+    src : ndarray of int
+        Positions in ``A.data`` of the entries of the submatrix's upper triangle.
+    dst : ndarray of int
+        Their flat positions in the band, shape ``(kd + 1, m)`` (LAPACK's upper storage:
+        entry ``(i, j)``, ``j >= i``, at ``[kd + i - j, j]``).
+
+    Raises
+    ------
+    ValueError
+        If ``A`` is not canonical or the submatrix is wider than ``kd``.
+    """
+    if not A.has_canonical_format:
+        raise ValueError("band_scatter needs a canonical CSR matrix")
+    local = np.full(A.shape[0], -1)
+    local[keep] = np.arange(len(keep))
+    i = local[np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))]
+    j = local[A.indices]
+    upper = (i >= 0) & (j >= i)
+    if np.any(j[upper] - i[upper] > kd):
+        raise ValueError(f"the submatrix is wider than the half bandwidth {kd}")
+    src = np.flatnonzero(upper)
+    return src, (kd + i[upper] - j[upper]) * len(keep) + j[upper]
+
+
 class BandedCholesky:
     """Cholesky factor ``A = U^T U`` of an SPD matrix stored as LAPACK upper band.
 

@@ -68,7 +68,7 @@ from threadpoolctl import threadpool_limits
 from uqcat.catenary.bars import bar_forces
 from uqcat.catenary.installation import Deviations, apply_deviations
 from uqcat.catenary.sensitivity import input_vector, static_sensitivity
-from uqcat.dynamics.banded import BandedCholesky, half_bandwidth
+from uqcat.dynamics.banded import BandedCholesky, band_scatter, half_bandwidth
 from uqcat.dynamics.contact import hermite_weights, locate_contact
 from uqcat.dynamics.coupled import (
     build_coupled,
@@ -910,6 +910,10 @@ class BatchedEngine:
         _, k_nom = fem.residual(nom.q, nom.p)
         kf = k_nom[self._free_global][:, self._free_global]
         self._kd_static = half_bandwidth(kf)
+        # every tangent is assembled on the nominal one's pattern: Newton's band of the free
+        # coordinates is gathered from its entries directly
+        self._tangent_pattern = (k_nom.indptr.copy(), k_nom.indices.copy())
+        self._tangent_band = band_scatter(k_nom, self._free_global, self._kd_static)
         # the pantograph's rows keep their history operators, on one pattern, and read the
         # pantograph's own state: the state carried as U and Z = tie_mass U + a2 V, so
         # that H's rows read Z with the factors Hu - (tie_mass / a2) Hv and Hv / a2
@@ -1052,7 +1056,16 @@ class BatchedEngine:
         n_fallbacks : int
             Trials whose Newton iteration (``statics="newton"``) did not converge and were
             solved by :func:`~uqcat.catenary.installation.apply_deviations`.
+
+        Notes
+        -----
+        One BLAS thread, as in the time loop: the banded factorisations are small, and on
+        busy cores a threaded one took seconds instead of milliseconds.
         """
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._static_states(deviations)
+
+    def _static_states(self, deviations: list[Deviations]) -> tuple[TrialStatics, int]:
         nom = self.nominal
         fem = nom.model
         n_fb = 0
@@ -1104,11 +1117,7 @@ class BatchedEngine:
         q = q.copy()
         for _ in range(NEWTON_STEPS):
             r, k = fem.residual(q, p)
-            kf = k[free][:, free]
-            band = np.zeros((self._kd_static + 1, len(free)))
-            for d in range(self._kd_static + 1):
-                band[self._kd_static - d, d:] = kf.diagonal(d)
-            cb, info = lapack.dpbtrf(band, lower=0)
+            cb, info = lapack.dpbtrf(self._free_band(k), lower=0)
             if info != 0:
                 return q, False
             step, _ = lapack.dpbtrs(cb, r[free], lower=0)
@@ -1118,6 +1127,20 @@ class BatchedEngine:
             if np.max(np.abs(step)) <= NEWTON_TOL:
                 return q, True
         return q, False
+
+    def _free_band(self, k: Any) -> np.ndarray:
+        """The upper band ``(kd + 1, n_free)`` of a tangent's free coordinates."""
+        free, kd = self._free_global, self._kd_static
+        band = np.zeros((kd + 1, len(free)))
+        indptr, indices = self._tangent_pattern
+        if np.array_equal(k.indptr, indptr) and np.array_equal(k.indices, indices):
+            src, dst = self._tangent_band
+            band.ravel()[dst] = k.data[src]
+        else:  # pragma: no cover - the assembly keeps one pattern
+            kf = k[free][:, free]
+            for d in range(kd + 1):
+                band[kd - d, d:] = kf.diagonal(d)
+        return band
 
     def _gap(self, q: np.ndarray) -> np.ndarray:
         """Static wire height minus the reference under each pantograph position [m]."""

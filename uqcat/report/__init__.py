@@ -115,8 +115,9 @@ def unfinished(summary: Mapping[str, Any]) -> str | None:
     """What a summary of an unfinished run lacks, or None for a finished one.
 
     A run's points record fewer trials than the study asks for (``n_planned``: a Monte Carlo
-    run's exact trials, a Sobol' run's designs of every grouping) until every leg has run (``uqcat run
-    ... --resume`` continues it); its statistics are those of the trials recorded.
+    run's exact trials, a Sobol' run's designs of every grouping) until every leg has run
+    (``uqcat run ... --resume`` continues it); its statistics are those of the trials
+    recorded.
     """
     short = [p for p in summary["points"]
              if p.get("n_planned") is not None and p["n_trials"] < p["n_planned"]]
