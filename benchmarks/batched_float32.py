@@ -11,15 +11,13 @@ each variant's time and how far its outputs move (docs/fast.md, "The state in fl
     python benchmarks/batched_float32.py [--spans 20] [--trials 64] [--rounds 1]
         [--element-length 1.2 --dt 2e-3]
 
-The float32 variant is built here by rewriting the engine's ``_integrate`` (four
-allocations); it is an experiment, not an option of the engine.
+The float32 variant is the engine's ``state_dtype=numpy.float32``; the script switches one
+engine between the two, so both share the same Offline stage and statics code.
 """
 
 from __future__ import annotations
 
 import argparse
-import inspect
-import textwrap
 import time
 from pathlib import Path
 
@@ -31,25 +29,6 @@ from uqcat.model.error_space import error_space
 from uqcat.model.files import load_catenary, load_pantograph
 
 ROOT = Path(__file__).resolve().parents[1]
-#: the arrays of the batch's state, allocated as float32 instead
-CASTS = (("KU = self._keff @ U", "KU = (self._keff @ U).astype(STATE_DTYPE)"),
-         ("Y = U.copy()", "Y = U.astype(STATE_DTYPE)"),
-         ("W = (tm - zy) * U[:n]", "W = ((tm - zy) * U[:n]).astype(STATE_DTYPE)"),
-         ("ZR = np.zeros((self._ring, B))", "ZR = np.zeros((self._ring, B), dtype=STATE_DTYPE)"))
-
-
-def float32_integrate():
-    """``BatchedEngine._integrate`` with the batch's state arrays in float32."""
-    src = textwrap.dedent(inspect.getsource(be.BatchedEngine._integrate))
-    for old, new in CASTS:
-        if old not in src:
-            raise SystemExit(f"the engine changed: {old!r} is no longer in _integrate")
-        src = src.replace(old, new)
-    namespace = dict(vars(be), STATE_DTYPE=np.float32)
-    exec(src, namespace)  # the engine's own source, four allocations changed
-    return namespace["_integrate"]
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--spans", type=int, default=20)
@@ -72,25 +51,22 @@ def main() -> None:
     X = space.from_unit(np.random.default_rng(args.seed).random((args.trials,
                                                                   space.n_inputs)))
     devs = [space.deviations(x) for x in X]
-    variants = {"float64": be.BatchedEngine._integrate, "float32": float32_integrate()}
+    variants = {"float64": np.float64, "float32": np.float32}
     # compile the float32 specialisations first (numba caches them)
     small_cat = vary(cat, n_spans=2)
-    small = be.BatchedEngine.build(small_cat, panto, speed_kmh=300.0, uplift_n=168.47)
+    small = be.BatchedEngine.build(small_cat, panto, speed_kmh=300.0, uplift_n=168.47,
+                                   state_dtype=np.float32)
     small_space = error_space(small_cat, {"dropper_length": 6.6e-3})
-    be.BatchedEngine._integrate = variants["float32"]
     small.run([small_space.deviations(np.zeros(small_space.n_inputs))])
     out, times = {}, {k: [] for k in variants}
-    try:
-        for r in range(args.rounds):
-            for name, fn in variants.items():
-                be.BatchedEngine._integrate = fn
-                t0 = time.perf_counter()
-                out[name] = engine.run(devs, batch_size=args.trials)
-                times[name].append(time.perf_counter() - t0)
-                print(f"round {r}: {name} {times[name][-1]:.1f} s, "
-                      f"{times[name][-1] / args.trials:.3f} s a trial", flush=True)
-    finally:
-        be.BatchedEngine._integrate = variants["float64"]
+    for r in range(args.rounds):
+        for name, dtype in variants.items():
+            engine.state_dtype = np.dtype(dtype)
+            t0 = time.perf_counter()
+            out[name] = engine.run(devs, batch_size=args.trials)
+            times[name].append(time.perf_counter() - t0)
+            print(f"round {r}: {name} {times[name][-1]:.1f} s, "
+                  f"{times[name][-1] / args.trials:.3f} s a trial", flush=True)
     best = {k: min(v) for k, v in times.items()}
     print(f"{args.trials} trials of scenario (d) on {args.spans} spans, {cat.element_length:g} m "
           f"elements and a {args.dt * 1e3:g} ms step, in one batch: float32 "

@@ -290,3 +290,19 @@ def test_a_study_on_the_engine_runs_its_trials_on_it(tmp_path):
     with pytest.raises(StudyError, match=r"model\.solver: 'batched' keeps the nominal mesh.*"
                                          r"offline-online"):
         load_study(path)
+
+
+def test_a_float32_state_moves_the_outputs_by_far_less_than_the_engine_errs(small):
+    """``state_dtype=float32``: the loop's state arrays in single precision, the kernels
+    accumulating in float64; nu within a quarter of the engine's scatter from the exact
+    solver (2e-4, docs/fast.md) of the float64 engine's, and it does change them (2.3e-5 at
+    most on these three trials, 2.2e-5 over 64 of the 20-span benchmark)."""
+    cat, panto = small
+    devs = _deviations(cat, 3, seed=6)
+    a = BatchedEngine.build(cat, panto, **OPERATION).run(devs)
+    b = BatchedEngine.build(cat, panto, **OPERATION, state_dtype=np.float32).run(devs)
+    np.testing.assert_allclose(b["nu"], a["nu"], rtol=0, atol=5e-5)
+    np.testing.assert_allclose(b["f_max_n"], a["f_max_n"], rtol=0, atol=0.05)
+    assert not np.array_equal(a["nu"], b["nu"])
+    with pytest.raises(ValueError, match="state_dtype"):
+        BatchedEngine(cat, panto, **OPERATION, state_dtype=np.float16)

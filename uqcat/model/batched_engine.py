@@ -818,6 +818,12 @@ class BatchedEngine:
         The unit responses are kept where they exceed this fraction of their peak
         (:data:`DEFAULT_RESPONSE_RTOL`; 1e-20, the exact solver's, reproduces it to
         rounding on a nominal batch of one).
+    state_dtype : {numpy.float64, numpy.float32}
+        The type of the three arrays of the batch's state the loop streams every step (the
+        solution, ``K_eff u`` and the mass product's ``W``); the kernels accumulate in
+        float64 either way. float32 moves half the bytes and the outputs by far less than
+        the engine's own error (``docs/fast.md``, "The state in float32"); float64, the
+        default, is the engine every cost and correlation of the docs was measured on.
 
     Attributes
     ----------
@@ -837,7 +843,8 @@ class BatchedEngine:
                  speed_kmh: float, uplift_n: float,
                  dt: float = 1e-3, statics: str = "newton", corrections: bool = True,
                  batch_size: int = DEFAULT_BATCH_SIZE,
-                 response_rtol: float = DEFAULT_RESPONSE_RTOL) -> None:
+                 response_rtol: float = DEFAULT_RESPONSE_RTOL,
+                 state_dtype: Any = np.float64) -> None:
         if statics not in STATICS:
             raise ValueError(f"statics: expected one of {', '.join(STATICS)}, got {statics!r}")
         if not (isinstance(batch_size, int) and batch_size >= 1):
@@ -854,6 +861,9 @@ class BatchedEngine:
             raise ValueError(f"response_rtol: expected a number in [0, 1), got "
                              f"{response_rtol!r}")
         self.response_rtol = float(response_rtol)
+        self.state_dtype = np.dtype(state_dtype)
+        if self.state_dtype not in (np.float64, np.float32):
+            raise ValueError(f"state_dtype: expected float64 or float32, got {state_dtype!r}")
         self.last_run = BatchedRun()
         self._sens = None
         self._build()
@@ -1426,12 +1436,13 @@ class BatchedEngine:
         U, f, act, FCfull, g, n_it = self._start(ts_law, dk_arm, dk_all)
         tm, a2 = self._tie_mass, self._a2
         zy, zu = self._z_coefficients()
-        KU = self._keff @ U  # K_eff u, carried from step to step
-        Y = U.copy()  # the last step's solution
+        dtype = self.state_dtype
+        KU = (self._keff @ U).astype(dtype)  # K_eff u, carried from step to step
+        Y = U.astype(dtype)  # the last step's solution
         # the catenary's state as W = zu U - Z; at rest Z = tie_mass U, and the first step's
         # advance from Y = U then starts from it: Z = zy U + W
-        W = (tm - zy) * U[:n]
-        ZR = np.zeros((self._ring, B))  # Z on the rows about the forward sweep's
+        W = ((tm - zy) * U[:n]).astype(dtype)
+        ZR = np.zeros((self._ring, B), dtype=dtype)  # Z on the rows about the forward sweep's
         watched = self._corr_rows
         UW, ZW = U[watched], tm * U[watched]  # U and Z on the rows the corrections read
         Up = U[n:].copy()  # the pantograph's U and Z
