@@ -144,24 +144,10 @@ def test_a_trial_with_unstable_arm_corrections_is_run_by_the_exact_solver(small,
     assert engine.last_run.n_dropper_slack_steps[j] > 0
 
 
-def test_a_diverged_trial_is_run_by_the_exact_solver(small, monkeypatch):
-    import uqcat.model.batched_engine as be
-
-    cat, panto = small
-    engine = BatchedEngine.build(cat, panto, **OPERATION)
-    devs = _deviations(cat, 3, seed=4)
-    good = engine.run(devs)
-    monkeypatch.setattr(be, "diverged", lambda force, arm, state: np.arange(
-        force.shape[1]) == 1)
-    out = engine.run(devs)
-    assert engine.last_run.n_diverged == engine.last_run.n_exact == 1
-    exact = _exact_on_the_mesh(cat, panto, devs[1])
-    for name in OUTPUTS:
-        assert out[name][1] == exact[name], name
-        np.testing.assert_array_equal(out[name][[0, 2]], good[name][[0, 2]], err_msg=name)
-
-
-def test_a_trial_the_exact_solver_cannot_run_either_has_no_outputs(small, monkeypatch):
+@pytest.mark.parametrize("exact_fails", [False, True], ids=["exact-runs", "exact-fails"])
+def test_a_diverged_trial_is_run_by_the_exact_solver(small, monkeypatch, exact_fails):
+    """The exact solver on the engine's mesh gives a diverged trial its outputs; if that run
+    fails too, they are NaN (a failed trial to the runner). The others are unchanged."""
     import uqcat.model.batched_engine as be
     import uqcat.model.simulation as sim
 
@@ -169,17 +155,22 @@ def test_a_trial_the_exact_solver_cannot_run_either_has_no_outputs(small, monkey
     engine = BatchedEngine.build(cat, panto, **OPERATION)
     devs = _deviations(cat, 3, seed=4)
     good = engine.run(devs)
+    exact = _exact_on_the_mesh(cat, panto, devs[1])
     monkeypatch.setattr(be, "diverged", lambda force, arm, state: np.arange(
         force.shape[1]) == 1)
+    if exact_fails:
+        def fails(*args, **kwargs):
+            raise RuntimeError("step 12: active set not found")
 
-    def fails(*args, **kwargs):
-        raise RuntimeError("step 12: active set not found")
-
-    monkeypatch.setattr(sim, "simulate", fails)
+        monkeypatch.setattr(sim, "simulate", fails)
     out = engine.run(devs)
-    assert engine.last_run.n_diverged == 1 and engine.last_run.n_exact == 0
+    assert engine.last_run.n_diverged == 1
+    assert engine.last_run.n_exact == (0 if exact_fails else 1)
     for name in OUTPUTS:
-        assert np.isnan(out[name][1]), name  # the runner records a failed trial
+        if exact_fails:
+            assert np.isnan(out[name][1]), name
+        else:
+            assert out[name][1] == exact[name], name
         np.testing.assert_array_equal(out[name][[0, 2]], good[name][[0, 2]], err_msg=name)
 
 
