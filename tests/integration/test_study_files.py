@@ -231,6 +231,10 @@ BROKEN = [
     ("mf-batched-mesh", "c", "trials = 20", "trials = 20\n[analysis.multifidelity.models.b]\n"
      'kind = "batched"\nelement_length_m = -1.2', "analysis.multifidelity.models.b."
      "element_length_m: "),
+    ("mf-batched-precision", "c", "trials = 20", "trials = 20\n"
+     '[analysis.multifidelity.models.b]\nkind = "batched"\nprecision = "float16"',
+     "analysis.multifidelity.models.b.precision: expected one of float64, float32, got "
+     "'float16'"),
     # the model tables of Monte Carlo and Sobol' studies are read by one helper: both paths
     ("mf-bad-model-name", "a", "trials = 20", "trials = 20\n"
      '[analysis.multifidelity.models."lo w"]\nc = 1', "analysis.multifidelity.models.lo w: "
@@ -337,6 +341,29 @@ def test_a_batched_model_on_a_mesh_and_step_of_its_own(tmp_path):
     other = load_study(write(tmp_path, text.replace("dt_s = 2e-3", "dt_s = 1e-3"), "o.toml"))
     assert estimate_cost(other, workers=1).weights["mflo-bc"] == pytest.approx(
         BATCHED_COST_RATIO * 0.5)
+
+
+def test_a_batched_model_in_float32(tmp_path):
+    """``precision = "float32"``: the engine's state arrays in single precision, and the
+    check's cost ratio the measured fraction of the float64 engine's."""
+    from uqcat.study.cost import FLOAT32_TIME, REFERENCE_ENGINES
+    from uqcat.study.multifidelity import build_low
+
+    text = GOOD_CATENARY.replace("trials = 20", "trials = 20\n"
+                                 "[analysis.multifidelity.models.bc]\nkind = \"batched\"\n"
+                                 "element_length_m = 1.2\ndt_s = 2e-3\nprecision = \"float32\"\n"
+                                 "[analysis.multifidelity.models.b]\nkind = \"batched\"\n"
+                                 "precision = \"float64\"")
+    study = load_study(write(tmp_path, text))
+    models = study.analysis.multifidelity["models"]
+    assert models["bc"]["precision"] == "float32" and models["b"]["precision"] == "float64"
+    low = build_low(study, study.points[0], "bc")
+    assert low.state_dtype == "float32" and low.engine().state_dtype == np.float32
+    assert build_low(study, study.points[0], "b").state_dtype == "float64"
+    cost = estimate_cost(study, workers=1)
+    assert cost.weights["mflo-bc"] == pytest.approx(
+        REFERENCE_ENGINES[(2.0, 2.0)][0] * FLOAT32_TIME[(2.0, 2.0)])
+    assert cost.weights["mflo-b"] == pytest.approx(REFERENCE_ENGINES[(1.0, 1.0)][0])
 
 
 def test_check_predicts_the_allocation_of_the_reference_batched_engines(tmp_path, capsys):

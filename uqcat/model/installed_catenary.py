@@ -61,6 +61,9 @@ class InstalledCatenaryModel:
     fixed : mapping, optional
     dt : float
         Time step [s].
+    state_dtype : {"float64", "float32"}
+        The batched engine's state arrays (``BatchedEngine``'s ``state_dtype``); the exact
+        solvers ignore it.
     """
 
     catenary: Catenary
@@ -72,6 +75,7 @@ class InstalledCatenaryModel:
     support_mode: str = "common"
     fixed: Mapping[str, float] | None = None
     dt: float = 1e-3
+    state_dtype: str = "float64"
     space: ErrorSpace = field(init=False, repr=False)
     timings: dict[str, float] = field(init=False, repr=False, default_factory=dict)
 
@@ -79,6 +83,9 @@ class InstalledCatenaryModel:
         if self.solver not in (*SOLVERS, "batched"):
             raise ValueError(f"solver: expected one of "
                              f"{', '.join((*SOLVERS, 'batched'))}, got {self.solver!r}")
+        if self.state_dtype not in ("float64", "float32"):
+            raise ValueError(f"state_dtype: expected 'float64' or 'float32', got "
+                             f"{self.state_dtype!r}")
         self.operation = Operation(speed_kmh=self.speed_kmh, uplift_n=self.uplift_n)
         self.space = error_space(self.catenary, self.errors, support_mode=self.support_mode,
                                  fixed=self.fixed)
@@ -160,10 +167,11 @@ class InstalledCatenaryModel:
         """The batched engine of this model (built once per process)."""
         from .batched_engine import BatchedEngine
 
-        key = ("batched_engine", self.catenary, self.pantograph, self.operation, self.dt)
+        key = ("batched_engine", self.catenary, self.pantograph, self.operation, self.dt,
+               self.state_dtype)
         return worker_cache(key, lambda: BatchedEngine.build(
             self.catenary, self.pantograph, speed_kmh=self.speed_kmh,
-            uplift_n=self.uplift_n, dt=self.dt))
+            uplift_n=self.uplift_n, dt=self.dt, state_dtype=self.state_dtype))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Outputs ``(n_trials, n_outputs)`` of the errors ``X (n_trials, n_inputs)`` [m]."""
@@ -189,7 +197,7 @@ class InstalledCatenaryModel:
     def nominal_outputs(self) -> dict[str, float]:
         """Outputs of the nominal catenary (no errors at all), computed once per process."""
         key = ("nominal_outputs", self.catenary, self.pantograph, self.operation, self.solver,
-               self.dt)
+               self.dt, self.state_dtype)
 
         def build() -> dict[str, float]:
             if self.solver == "batched":

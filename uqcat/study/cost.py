@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import math
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -17,7 +18,7 @@ from .definition import (
     runs_per_point,
 )
 
-__all__ = ["BATCHED_COST_RATIO", "PROBE_REFERENCE_S", "REFERENCE_ENGINES",
+__all__ = ["BATCHED_COST_RATIO", "FLOAT32_TIME", "PROBE_REFERENCE_S", "REFERENCE_ENGINES",
            "SCENARIO_CORRELATIONS", "SPACING_SECONDS", "SPEED_CORRELATIONS", "WORKER_SLOWDOWN",
            "CostEstimate", "estimate_cost", "low_cost_ratio", "machine_factor",
            "predicted_allocation", "reference_scenario", "reference_speed", "runs_per_point",
@@ -30,6 +31,14 @@ __all__ = ["BATCHED_COST_RATIO", "PROBE_REFERENCE_S", "REFERENCE_ENGINES",
 #: solver's. ``uqcat check`` predicts an allocation from them; the run's pilot decides it.
 REFERENCE_ENGINES = {(1.0, 1.0): (BATCHED_COST_RATIO, 0.99906),
                      (2.0, 2.0): (0.106, 0.98859)}
+
+#: A batched trial with ``precision = "float32"`` against one in float64, the same engines'
+#: keys: ``benchmarks/batched_float32.py`` (64 trials of scenario (d), 20 spans, one batch,
+#: the two alternated in one process; docs/fast.md, "The state in float32"). The engine on
+#: the study's mesh with two exact trials running beside it; on 1.2 m and 2 ms alone on the
+#: idle machine (0.726; 0.92 in one round with three processes on the two cores). Another
+#: mesh takes the larger of the two.
+FLOAT32_TIME = {(1.0, 1.0): 0.790, (2.0, 2.0): 0.726}
 
 #: The correlation of nu of the same two engines on 100 installed catenaries of the other
 #: scenarios of section 6.1 measured side by side (``benchmarks/lowfi_vs_exact.py
@@ -306,7 +315,20 @@ def _reference(study: Study, name: str) -> tuple[float, float] | None:
     scenario = reference_scenario(study)
     own = (SPEED_CORRELATIONS.get((scenario, reference_speed(study)))
            or SCENARIO_CORRELATIONS.get(scenario, {}))
-    return ref[0], own.get(key, ref[1])
+    return ref[0] * _precision_factor(spec, key), own.get(key, ref[1])
+
+
+def _precision_factor(spec: Mapping[str, object], key: tuple[float, float] | None = None
+                      ) -> float:
+    """A batched model's time against the float64 engine's on the mesh ``key``.
+
+    :data:`FLOAT32_TIME`'s for ``precision = "float32"``, the larger of them on a mesh it
+    does not have.
+    """
+    if spec.get("precision") != "float32":
+        return 1.0
+    return FLOAT32_TIME.get(key, max(FLOAT32_TIME.values())) if key else max(
+        FLOAT32_TIME.values())
 
 
 def reference_speed(study: Study) -> float:
@@ -384,7 +406,7 @@ def low_cost_ratio(study: Study, name: str) -> float:
     ref = _reference(study, name)
     if ref is not None:
         return ref[0]
-    ratio = BATCHED_COST_RATIO if spec["kind"] == "batched" else 1.0
+    ratio = BATCHED_COST_RATIO * _precision_factor(spec) if spec["kind"] == "batched" else 1.0
     if spec["kind"] in ("coarse", "batched"):
         if spec.get("element_length_m") is not None:
             ratio *= study.catenary_at(study.points[0]).element_length / spec["element_length_m"]

@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 
 ESTIMATORS = ("mfmc", "acvmf")
+#: the types of a batched model's state arrays (``precision``)
+PRECISIONS = ("float64", "float32")
 #: default threshold of the probability estimated per output (``P(y > t)``), catenary
 DEFAULT_EXCEEDANCE = {"t_cl_percent": 0.0}
 PART_PREFIX = "mflo-"
@@ -57,9 +59,11 @@ def _build_batched(study: Any, point: Any, settings: Mapping[str, Any]) -> Any:
     :mod:`uqcat.model.batched_engine`: the same installed catenaries, every trial's exact
     static state and contact problem, one factorised nominal operator for a batch of trials.
     With ``element_length_m`` and/or ``dt_s``, on that mesh and step (the coarse model's
-    settings, :func:`_build_coarse`).
+    settings, :func:`_build_coarse`); with ``precision = "float32"``, its state arrays in
+    single precision.
     """
-    return dataclasses.replace(_build_coarse(study, point, settings), solver="batched")
+    return dataclasses.replace(_build_coarse(study, point, settings), solver="batched",
+                               state_dtype=settings.get("precision", "float64"))
 
 
 #: kind -> (builder, whether it applies to catenary studies)
@@ -202,7 +206,7 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
                 models[name] = _parse_coarse(m, trials, flat=False)
             elif mk == "batched":
                 models[name] = {"kind": "batched", "trials": _trials(m, trials),
-                                **_mesh_settings(m)}
+                                **_batched_settings(m)}
                 m.used.add("kind")
                 m.finish()
             else:
@@ -291,7 +295,7 @@ def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
     if mk == "coarse":
         spec: dict[str, Any] = {"kind": "coarse", **_mesh_settings(m, always=True)}
     elif mk == "batched":
-        spec = {"kind": "batched", **_mesh_settings(m)}
+        spec = {"kind": "batched", **_batched_settings(m)}
     else:
         m.used.add("samples")
         spec = _parse_analytic(m, 0, kind, model_params, skip=("samples",), finish=False)
@@ -375,6 +379,20 @@ def _mesh_settings(t: Any, *, always: bool = False) -> dict[str, float | None]:
         elif always:
             out[key] = None
         t.used.add(key)
+    return out
+
+
+def _batched_settings(t: Any) -> dict[str, Any]:
+    """A batched model table's mesh and step (:func:`_mesh_settings`) and ``precision``.
+
+    ``precision`` is the type of the engine's state arrays, ``"float64"`` (the default) or
+    ``"float32"`` (``uqcat.model.batched_engine.BatchedEngine``'s ``state_dtype``), stored
+    only when given.
+    """
+    out: dict[str, Any] = _mesh_settings(t)
+    if "precision" in t.data:
+        out["precision"] = t.string("precision", choices=PRECISIONS)
+    t.used.add("precision")
     return out
 
 
