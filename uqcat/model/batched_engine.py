@@ -1219,6 +1219,7 @@ class BatchedEngine:
             info.n_lcp_iterations += traj.n_iterations
             info.n_batches += 1
             t0 = time.perf_counter()
+            exact_s = info.exact_s
             for j in range(b - a):
                 i = a + j
                 if traj.diverged[j] or unstable[j]:
@@ -1227,7 +1228,6 @@ class BatchedEngine:
                     t1 = time.perf_counter()
                     exact = self._exact_trial(deviations[i])
                     info.exact_s += time.perf_counter() - t1
-                    t0 += time.perf_counter() - t1  # not the outputs' time
                     if exact is None:  # its outputs stay NaN: a failed trial
                         continue
                     info.n_exact += 1
@@ -1248,7 +1248,8 @@ class BatchedEngine:
                     out[name][i] = m[name]
                 info.n_contact_loss_steps[i] = np.count_nonzero(traj.force[1:, j] <= 0.0)
                 info.n_dropper_slack_steps[i] = traj.slack[j]
-            info.metrics_s += time.perf_counter() - t0
+            # the outputs' time, the exact solver's runs of this batch left out
+            info.metrics_s += time.perf_counter() - t0 - (info.exact_s - exact_s)
         self.last_run = info
         return out
 
@@ -1437,11 +1438,11 @@ class BatchedEngine:
         tm, a2 = self._tie_mass, self._a2
         zy, zu = self._z_coefficients()
         dtype = self.state_dtype
-        KU = (self._keff @ U).astype(dtype)  # K_eff u, carried from step to step
+        KU = (self._keff @ U).astype(dtype, copy=False)  # K_eff u, carried from step to step
         Y = U.astype(dtype)  # the last step's solution
         # the catenary's state as W = zu U - Z; at rest Z = tie_mass U, and the first step's
         # advance from Y = U then starts from it: Z = zy U + W
-        W = ((tm - zy) * U[:n]).astype(dtype)
+        W = ((tm - zy) * U[:n]).astype(dtype, copy=False)
         ZR = np.zeros((self._ring, B), dtype=dtype)  # Z on the rows about the forward sweep's
         watched = self._corr_rows
         UW, ZW = U[watched], tm * U[watched]  # U and Z on the rows the corrections read

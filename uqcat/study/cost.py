@@ -327,8 +327,7 @@ def _precision_factor(spec: Mapping[str, object], key: tuple[float, float] | Non
     """
     if spec.get("precision") != "float32":
         return 1.0
-    return FLOAT32_TIME.get(key, max(FLOAT32_TIME.values())) if key else max(
-        FLOAT32_TIME.values())
+    return FLOAT32_TIME.get(key, max(FLOAT32_TIME.values()))
 
 
 def reference_speed(study: Study) -> float:
