@@ -201,6 +201,68 @@ def test_multifidelity_study_with_every_grouping(tmp_path, cheap):
         pytest.skip("rendered without Chromium (apt-get install chromium)")
 
 
+def test_base_samples_by_grouping(tmp_path, cheap):
+    """``samples`` as a table: each grouping its own base samples, the exact model's and the
+    low-fidelity model's, through the plan, the run, the summary and the report."""
+    path = tmp_path / "s.toml"
+    mf = ("[analysis.multifidelity]\nsamples = {type = 40, dropper = 12, span = 8}\n"
+          "element_length_m = 1.2\n")
+    path.write_text(study_text(list(GROUPINGS), mf=mf, figures=True).replace(
+        "samples = 4", "samples = {type = 10, dropper = 6, span = 4}"))
+    study = load_study(path)
+    assert study.analysis.samples == {"type": 10, "dropper": 6, "span": 4}
+    from uqcat.study.cost import runs_per_point
+
+    parts = runs_per_point(study)
+    assert (parts["sobol-type"], parts["sobol-dropper"], parts["sobol-span"]) == (
+        10 * 5, 6 * 12, 4 * 6)
+    assert (parts["sobollo-type"], parts["sobollo-dropper"], parts["sobollo-span"]) == (
+        40 * 5, 12 * 12, 8 * 6)
+    run_study(study, tmp_path / "out")
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["definition"]["analysis"]["samples"] == {"type": 10, "dropper": 6, "span": 4}
+    o = s["points"][0]["outputs"]["nu"]
+    assert [(o["sobol_by"][g]["n_base"], o["sobol_by"][g]["n_base_lo"])
+            for g in GROUPINGS] == [(10, 40), (6, 12), (4, 8)]
+    html = (tmp_path / "out" / "report.html").read_text()
+    assert "N = 10 (type), 6 (dropper), 4 (span) base samples" in html
+    assert "M = 40 (type), 12 (dropper), 8 (span)" in html
+    # --trials: every grouping's exact base samples, at most the partner's fewest
+    assert definition.with_trials(study, 8).analysis.samples == 8
+    with pytest.raises(definition.StudyError, match="--trials: 9 exceeds the 8 base samples"):
+        definition.with_trials(study, 9)
+
+
+def test_a_batched_partner_leaves_the_spacing_errors_out(tmp_path):
+    """The batched engine cannot move droppers: as the low-fidelity partner of a study with
+    spacing errors it runs every installed catenary with its droppers at their nominal
+    places (``spacing = "nominal"``), and only so."""
+    path = tmp_path / "s.toml"
+    mf = ('[analysis.multifidelity.models.lo]\nkind = "batched"\nsamples = 8\n'
+          'spacing = "nominal"\n')
+    path.write_text(study_text(["type"], samples=4, n_spans=3, mf=mf))
+    study = load_study(path)
+    hi = study.build_model(study.points[0])
+    lo = study.build_model(study.points[0], fidelity="lo")
+    assert (hi.solver, hi.spacing, lo.solver, lo.spacing) == (
+        "offline-online", "moved", "batched", "nominal")
+    x = np.asarray(hi.distribution.sample(1, seed=2)).ravel()
+    assert np.any(hi.deviations(x).dropper_spacing != 0)
+    d = lo.deviations(x)
+    assert np.all(d.dropper_spacing == 0)
+    np.testing.assert_array_equal(d.dropper_length, hi.deviations(x).dropper_length)
+    np.testing.assert_array_equal(d.steady_arm, hi.deviations(x).steady_arm)
+    path.write_text(study_text(["type"], samples=4, n_spans=3,
+                               mf=mf.replace('spacing = "nominal"\n', "")))
+    with pytest.raises(definition.StudyError, match=r"models\.lo\.kind: 'batched' keeps the "
+                                                    r"nominal mesh.*spacing = 'nominal'"):
+        load_study(path)
+    import dataclasses
+
+    with pytest.raises(ValueError, match="spacing = 'nominal'"):
+        dataclasses.replace(lo, spacing="moved")
+
+
 def test_a_second_order_multifidelity_study_is_refused(tmp_path):
     path = tmp_path / "s.toml"
     mf = "second_order = true\n[analysis.multifidelity]\nsamples = 16\ndt_s = 0.002\n"

@@ -228,6 +228,26 @@ BROKEN = [
     ("mf-batched-spacing", "c", "support_height = 0.02", "support_height = 0.02\n"
      "dropper_spacing = 0.02\n[analysis.multifidelity.models.b]\nkind = \"batched\"",
      "analysis.multifidelity.models.b.kind: 'batched' keeps the nominal mesh"),
+    ("mf-batched-spacing-word", "c", "support_height = 0.02", "support_height = 0.02\n"
+     "dropper_spacing = 0.02\n[analysis.multifidelity.models.b]\nkind = \"batched\"\n"
+     'spacing = "ignored"', "analysis.multifidelity.models.b.spacing: expected one of moved, "
+     "nominal, got 'ignored'"),
+    ("sobol-samples-unknown-grouping", "c", '"monte_carlo"\ntrials = 20',
+     '"sobol"\nsamples = {type = 8, cantilever = 4}',
+     "analysis.samples.cantilever: expected one of the study's groups (type)"),
+    ("sobol-samples-missing-grouping", "c", '"monte_carlo"\ntrials = 20',
+     '"sobol"\ngroups = ["type", "span"]\nsamples = {type = 8}',
+     "analysis.samples: give the base samples of every grouping (type, span): span missing"),
+    ("sobol-samples-too-few", "c", '"monte_carlo"\ntrials = 20',
+     '"sobol"\nsamples = {type = 1}', "analysis.samples.type: must be at least 2, got 1"),
+    ("sobol-mf-samples-below-exact", "c", '"monte_carlo"\ntrials = 20',
+     '"sobol"\ngroups = ["type", "span"]\nsamples = {type = 8, span = 4}\n'
+     '[analysis.multifidelity.models.lo]\nsamples = {type = 16, span = 3}\ndt_s = 2e-3',
+     "analysis.multifidelity.models.lo.samples.span: must be at least 4, got 3"),
+    ("sobol-mf-one-number-below-exact", "c", '"monte_carlo"\ntrials = 20',
+     '"sobol"\ngroups = ["type", "span"]\nsamples = {type = 8, span = 4}\n'
+     '[analysis.multifidelity.models.lo]\nsamples = 6\ndt_s = 2e-3',
+     "analysis.multifidelity.models.lo.samples: must be at least 8, got 6"),
     ("mf-batched-mesh", "c", "trials = 20", "trials = 20\n[analysis.multifidelity.models.b]\n"
      'kind = "batched"\nelement_length_m = -1.2', "analysis.multifidelity.models.b."
      "element_length_m: "),

@@ -7,6 +7,7 @@ operation and the solver: what chaospy, SALib and the runner expect.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -33,6 +34,9 @@ from .simulation import (
     static_geometry,
 )
 
+#: where a model hangs the droppers (:class:`InstalledCatenaryModel`'s ``spacing``)
+SPACINGS = ("moved", "nominal")
+
 
 @dataclass(eq=False)
 class InstalledCatenaryModel:
@@ -56,7 +60,7 @@ class InstalledCatenaryModel:
     solver : {"offline-online", "direct", "batched"}
         The exact solvers, or a low-fidelity engine that runs the trials of one call
         together on the nominal operator (``"batched"``, :mod:`uqcat.model.batched_engine`;
-        no dropper spacing errors).
+        it cannot move droppers: see ``spacing``).
     support_mode : str
     fixed : mapping, optional
     dt : float
@@ -64,6 +68,12 @@ class InstalledCatenaryModel:
     state_dtype : {"float64", "float32"}
         The batched engine's state arrays (``BatchedEngine``'s ``state_dtype``); the exact
         solvers ignore it.
+    spacing : {"moved", "nominal"}
+        Where the droppers hang: ``"moved"`` by their dropper spacing errors, or every one
+        at its ``"nominal"`` place, the spacing errors left out (still inputs, their values
+        unused). The batched engine needs ``"nominal"`` for spacing errors; such a model is
+        a low-fidelity model of a study whose exact trials carry them (a control variate
+        stays one whatever it leaves out: the estimates remain the exact model's).
     """
 
     catenary: Catenary
@@ -76,6 +86,7 @@ class InstalledCatenaryModel:
     fixed: Mapping[str, float] | None = None
     dt: float = 1e-3
     state_dtype: str = "float64"
+    spacing: str = "moved"
     space: ErrorSpace = field(init=False, repr=False)
     timings: dict[str, float] = field(init=False, repr=False, default_factory=dict)
 
@@ -89,10 +100,15 @@ class InstalledCatenaryModel:
         self.operation = Operation(speed_kmh=self.speed_kmh, uplift_n=self.uplift_n)
         self.space = error_space(self.catenary, self.errors, support_mode=self.support_mode,
                                  fixed=self.fixed)
-        if self.solver == "batched" and "dropper_spacing" in self.errors:
+        if self.spacing not in SPACINGS:
+            raise ValueError(f"spacing: expected one of {', '.join(map(repr, SPACINGS))}, got "
+                             f"{self.spacing!r}")
+        if (self.solver == "batched" and self.spacing == "moved"
+                and "dropper_spacing" in self.errors):
             raise ValueError(f"solver: {self.solver!r} keeps the nominal mesh and cannot move "
                              "droppers; use solver = 'offline-online' (the exact solver) for "
-                             "dropper spacing errors")
+                             "dropper spacing errors, or spacing = 'nominal' for a "
+                             "low-fidelity model that leaves them out")
 
     # the seam --------------------------------------------------------------------------
     @property
@@ -134,12 +150,22 @@ class InstalledCatenaryModel:
         self.space = error_space(self.catenary, self.errors, support_mode=self.support_mode,
                                  fixed=self.fixed)
 
+    def deviations(self, x: np.ndarray) -> Deviations:
+        """The installation deviations [m] this model builds from one sample ``x (n_inputs,)``.
+
+        The error space's (:meth:`ErrorSpace.deviations`), the dropper spacing ones set to
+        zero when ``spacing`` is ``"nominal"``.
+        """
+        dev = self.space.deviations(x)
+        if self.spacing == "nominal":
+            return dataclasses.replace(dev, dropper_spacing=np.zeros_like(dev.dropper_spacing))
+        return dev
+
     def evaluate_one(self, x: np.ndarray) -> dict[str, float]:
         """All outputs of one trial, by name, and the per-trial cost in ``timings``."""
         nominal = nominal_state(self.catenary)
         t0 = time.perf_counter()
-        dev = self.space.deviations(x)
-        installed = apply_deviations(nominal, dev)
+        installed = apply_deviations(nominal, self.deviations(x))
         t_static = time.perf_counter() - t0
         t0 = time.perf_counter()
         system = linearise(installed)
@@ -181,7 +207,7 @@ class InstalledCatenaryModel:
                              f"got {X.shape}")
         if self.solver == "batched":
             t0 = time.perf_counter()
-            out = self.engine().run([self.space.deviations(x) for x in X])
+            out = self.engine().run([self.deviations(x) for x in X])
             self.timings = {f"{self.solver}_s": time.perf_counter() - t0}
             return np.column_stack([out[name] for name in OUTPUTS])
         Y = np.empty((len(X), len(OUTPUTS)))

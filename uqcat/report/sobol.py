@@ -187,12 +187,19 @@ def section(points: Sequence[Mapping[str, Any]], names: Sequence[str], spectra: 
                  if p["outputs"][n].get("sobol_by"))
     b = next(iter(first.values()))
     est = html.escape(b.get("estimator", ""))
-    runs = f"N = {b.get('n_base')} base samples"
+
+    def by_grouping(key: str) -> str:  # "60" or "60 (type), 12 (dropper), ..."
+        ns = {g: blk.get(key) for g, blk in first.items()}
+        if len(set(ns.values())) == 1:
+            return f"{b.get(key)}"
+        return ", ".join(f"{n} ({html.escape(g)})" for g, n in ns.items())
+
+    runs = f"N = {by_grouping('n_base')} base samples"
     if b.get("n_base_lo"):
         lo = b.get("low_fidelity") or {}
         desc = ", ".join(f"{k} = {v}" for k, v in lo.items() if k != "samples")
-        runs += (f" of the model and M = {b['n_base_lo']} of the low-fidelity model "
-                 f"({html.escape(desc)})")
+        runs += (f" of the model and M = {by_grouping('n_base_lo')} of the low-fidelity "
+                 f"model ({html.escape(desc)})")
     out.append(f'<p class="note">Estimator: {est}; {runs}. First order: the share of the '
                "variance a group explains alone; total: with all its interactions.</p>")
     for p in points:

@@ -111,7 +111,7 @@ class AnalysisConfig:
     method: str
     trials: int | None = None
     rule: str = "random"
-    samples: int | None = None
+    samples: int | dict[str, int] | None = None  # Sobol': every grouping, or by grouping
     groups: tuple[str, ...] = ()
     group_table: dict[str, list[str]] | None = None
     second_order: bool = False
@@ -669,12 +669,13 @@ def _parse_analysis(root: Section, kind: str, outputs: tuple[str, ...],
             "cross_truncation", 1.0,
             check=lambda v: "must lie in (0, 1]" if not 0 < v <= 1 else None)
     if method == "sobol":
-        kw["samples"] = sec.integer("samples", minimum=2)
         if kind == "catenary":
             kw["groups"] = _string_list(sec, "groups", ["type"], choices=GROUPINGS)
             if not kw["groups"]:
                 raise sec.error("groups", f"give at least one of {', '.join(GROUPINGS)}")
+            kw["samples"] = parse_sobol_samples(sec, kw["groups"])
         else:
+            kw["samples"] = sec.integer("samples", minimum=2)
             raw = sec.data.get("groups")
             if raw is None:
                 sec.used.add("groups")
@@ -719,7 +720,8 @@ def _parse_analysis(root: Section, kind: str, outputs: tuple[str, ...],
 
         kw["multifidelity"] = mfstudy.parse(
             sec, method=method, kind=kind, trials=kw.get("trials") or 0, rule=kw.get("rule", ""),
-            samples=kw.get("samples") or 0, second_order=kw.get("second_order", False),
+            samples=kw.get("samples") or 0, groups=kw.get("groups", ("inputs",)),
+            second_order=kw.get("second_order", False),
             nested_rules=NESTED_RULES, outputs=outputs, model_params=model_params)
     post = method in ("monte_carlo", "sequential")
     for name in ("sizing", "bootstrap", "msets"):
@@ -884,6 +886,36 @@ def _load(p: Path) -> Study:
     return study
 
 
+def parse_sobol_samples(t: Any, groups: Sequence[str], minimum: int | Mapping[str, int] = 2
+                        ) -> int | dict[str, int]:
+    """``samples`` of a catenary Sobol' study's table ``t``: the base samples of each grouping.
+
+    One integer for every grouping, or a table of one integer per grouping of ``groups``
+    (``{type = 60, dropper = 12, span = 8}``: a grouping of ``k`` groups costs ``k + 2`` runs
+    a base sample). Each at least ``minimum``: an integer, or base samples by grouping (the
+    exact model's, for its low-fidelity partner).
+    """
+    if not isinstance(t.data.get("samples"), dict):
+        return t.integer("samples", minimum=max(sobol_samples(minimum, g) for g in groups))
+    table = t.table("samples")
+    out: dict[str, int] = {}
+    for g in list(table.data):
+        if g not in groups:
+            raise table.error(g, f"expected one of the study's groups ({', '.join(groups)})")
+        out[g] = table.integer(g, minimum=sobol_samples(minimum, g))
+    table.finish()
+    missing = [g for g in groups if g not in out]
+    if missing:
+        raise t.error("samples", f"give the base samples of every grouping "
+                                 f"({', '.join(groups)}): {', '.join(missing)} missing")
+    return {g: out[g] for g in groups}
+
+
+def sobol_samples(samples: int | Mapping[str, int], grouping: str) -> int:
+    """The base samples of ``grouping``: ``samples`` itself, or its entry by grouping."""
+    return int(samples) if isinstance(samples, int) else int(samples[grouping])
+
+
 def _check_low_fidelity_errors(study: Study) -> None:
     """Refuse a low-fidelity model that cannot represent the study's errors."""
     from .multifidelity import NOMINAL_MESH_KINDS
@@ -898,12 +930,12 @@ def _check_low_fidelity_errors(study: Study) -> None:
     if mf is None or not moving:
         return
     for name, spec in mf["models"].items():
-        if spec["kind"] in NOMINAL_MESH_KINDS:
+        if spec["kind"] in NOMINAL_MESH_KINDS and spec.get("spacing", "moved") == "moved":
             raise StudyError(
                 f"{study.path}: analysis.multifidelity.models.{name}.kind: {spec['kind']!r} "
                 "keeps the nominal mesh and cannot move droppers (errors.dropper_spacing); "
-                "use kind = 'coarse' or leave the spacing errors to the exact solver "
-                "(offline-online)")
+                "use kind = 'coarse', or spacing = 'nominal' to leave the spacing errors to "
+                "the exact solver (offline-online) and out of this model")
 
 
 def pce_terms(n_inputs: int, order: int, cross_truncation: float = 1.0) -> int:
@@ -999,12 +1031,12 @@ def runs_per_point(study: Study) -> dict[str, int]:
         for grouping in a.groups:
             k = study.n_factors(None if grouping == "inputs" else grouping)
             step = 2 * k + 2 if a.second_order else k + 2
-            out[f"sobol-{grouping}"] = int(a.samples) * step  # type: ignore[operator]
+            out[f"sobol-{grouping}"] = sobol_samples(a.samples, grouping) * step  # type: ignore[arg-type]
             if a.multifidelity is not None:  # the cheap model on M >= N base samples
                 from .multifidelity import sobol_partner
 
                 n_lo = sobol_partner(a.multifidelity)[1]["samples"]
-                out[f"sobollo-{grouping}"] = int(n_lo) * step
+                out[f"sobollo-{grouping}"] = sobol_samples(n_lo, grouping) * step
     if a.msets is not None and a.msets["source"] == "fresh":
         out["msets"] = a.msets["sets"] * sum(a.msets["trials"])
     if a.multifidelity is not None and a.method == "monte_carlo":
@@ -1019,8 +1051,10 @@ def runs_per_point(study: Study) -> dict[str, int]:
 
 def _main_trials(study: Study) -> int:
     a = study.analysis
+    if a.method == "sobol":
+        return min(sobol_samples(a.samples, g) for g in a.groups)  # type: ignore[arg-type]
     return int(a.trials if a.trials is not None else a.pilot if a.method == "sequential"
-               else a.samples or 0)
+               else 0)
 
 
 def with_trials(study: Study, n: int) -> Study:
@@ -1034,9 +1068,10 @@ def with_trials(study: Study, n: int) -> Study:
                          f"got {n}")
     if a.multifidelity is not None and a.method == "sobol":
         for name, spec in a.multifidelity["models"].items():
-            if n > spec["samples"]:
-                raise StudyError(f"--trials: {n} exceeds the {spec['samples']} base samples "
-                                 f"of the low-fidelity model {name!r}")
+            least = min(sobol_samples(spec["samples"], g) for g in a.groups)
+            if n > least:
+                raise StudyError(f"--trials: {n} exceeds the {least} base samples of the "
+                                 f"low-fidelity model {name!r}")
     elif a.multifidelity is not None:
         for name, spec in a.multifidelity["models"].items():
             if spec["trials"] is not None and n > spec["trials"]:

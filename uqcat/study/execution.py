@@ -290,19 +290,22 @@ def study_design(study: Study, model: Any, part: str) -> tuple[np.ndarray, Any]:
         return design(dist, int(a.trials), rule=a.rule,  # type: ignore[arg-type]
                       rng=spawn(study.seed, "design")), None
     if part.startswith(("sobol-", "sobollo-")):  # sobollo: the low-fidelity model
+        from .definition import sobol_samples
+
         grouping = part.split("-", 1)[1]
-        n_base = a.samples
+        samples = a.samples
         if part.startswith("sobollo-"):  # its own M >= N base samples, the first N shared
             from .multifidelity import sobol_partner
 
-            n_base = sobol_partner(a.multifidelity)[1]["samples"]  # type: ignore[arg-type]
+            samples = sobol_partner(a.multifidelity)[1]["samples"]  # type: ignore[arg-type]
+        n_base = sobol_samples(samples, grouping)  # type: ignore[arg-type]
         if grouping == "inputs":
             groups = None
         elif grouping == "table":
             groups = a.group_table
         else:
             groups = model.space.group_names(grouping)
-        return sobol_design(dist, int(n_base), groups=groups,  # type: ignore[arg-type]
+        return sobol_design(dist, n_base, groups=groups,  # type: ignore[arg-type]
                             names=model.input_names, calc_second_order=a.second_order,
                             rng=spawn(study.seed, f"sobol/design/{grouping}"))
     if part == "msets":

@@ -60,10 +60,12 @@ def _build_batched(study: Any, point: Any, settings: Mapping[str, Any]) -> Any:
     static state and contact problem, one factorised nominal operator for a batch of trials.
     With ``element_length_m`` and/or ``dt_s``, on that mesh and step (the coarse model's
     settings, :func:`_build_coarse`); with ``precision = "float32"``, its state arrays in
-    single precision.
+    single precision; with ``spacing = "nominal"``, every dropper at its nominal place (the
+    engine cannot move them; the study's exact trials carry the spacing errors).
     """
     return dataclasses.replace(_build_coarse(study, point, settings), solver="batched",
-                               state_dtype=settings.get("precision", "float64"))
+                               state_dtype=settings.get("precision", "float64"),
+                               spacing=settings.get("spacing", "moved"))
 
 
 #: kind -> (builder, whether it applies to catenary studies)
@@ -130,7 +132,8 @@ def build_low(study: Any, point: Any, name: str) -> Any:
 # --- parsing ---------------------------------------------------------------------------------
 def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
           nested_rules: Sequence[str], outputs: Sequence[str], model_params: Mapping[str, Any],
-          samples: int = 0, second_order: bool = False) -> dict[str, Any]:
+          samples: int | Mapping[str, int] = 0, groups: Sequence[str] = ("inputs",),
+          second_order: bool = False) -> dict[str, Any]:
     """``[analysis.multifidelity]`` of a study file (``sec`` the ``[analysis]`` section).
 
     The flat form of one coarse model (``trials``, ``element_length_m``, ``dt_s`` in the table
@@ -158,8 +161,11 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
     model_params : mapping
         The parameters of an analytic ``[model]``; a low-fidelity analytic model's own
         parameters are laid over them.
-    samples : int
-        ``analysis.samples`` of a Sobol' study, the exact base samples.
+    samples : int or dict of str to int
+        ``analysis.samples`` of a Sobol' study, the exact base samples (of every grouping, or
+        by grouping).
+    groups : sequence of str
+        ``analysis.groups`` of a Sobol' study.
     second_order : bool
         ``analysis.second_order`` of a Sobol' study (it must be false).
 
@@ -179,8 +185,8 @@ def parse(sec: Any, *, method: str, kind: str, trials: int, rule: str,
         Through ``sec.error``: the message names the file, the key and the value.
     """
     if method == "sobol":
-        return _parse_sobol(sec, kind=kind, samples=samples, second_order=second_order,
-                            model_params=model_params)
+        return _parse_sobol(sec, kind=kind, samples=samples, groups=groups,
+                            second_order=second_order, model_params=model_params)
     if method != "monte_carlo":
         raise sec.error("multifidelity", f"applies to monte_carlo and sobol analyses only "
                                          f"(method is {method!r})")
@@ -273,8 +279,8 @@ def _flat_form(sec: Any, t: Any, kind: str, size: str) -> bool:
     return True
 
 
-def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
-                 model_params: Mapping[str, Any]) -> dict[str, Any]:
+def _parse_sobol(sec: Any, *, kind: str, samples: int | Mapping[str, int], groups: Sequence[str],
+                 second_order: bool, model_params: Mapping[str, Any]) -> dict[str, Any]:
     """``[analysis.multifidelity]`` of a Sobol' study: its one low-fidelity model."""
     if second_order:
         raise sec.error("multifidelity", "the multifidelity Sobol' estimator gives first-order "
@@ -291,7 +297,9 @@ def _parse_sobol(sec: Any, *, kind: str, samples: int, second_order: bool,
         name = next(iter(mt.data))
         m, mk = _model_table(mt, name, kind)
         mt.used.add(name)
-    n_lo = m.integer("samples", minimum=samples)
+    from .definition import parse_sobol_samples
+
+    n_lo = parse_sobol_samples(m, groups, minimum=samples)
     if mk == "coarse":
         spec: dict[str, Any] = {"kind": "coarse", **_mesh_settings(m, always=True)}
     elif mk == "batched":
@@ -383,16 +391,22 @@ def _mesh_settings(t: Any, *, always: bool = False) -> dict[str, float | None]:
 
 
 def _batched_settings(t: Any) -> dict[str, Any]:
-    """A batched model table's mesh and step (:func:`_mesh_settings`) and ``precision``.
+    """A batched model table's mesh and step (:func:`_mesh_settings`), ``precision``, ``spacing``.
 
     ``precision`` is the type of the engine's state arrays, ``"float64"`` (the default) or
-    ``"float32"`` (``uqcat.model.batched_engine.BatchedEngine``'s ``state_dtype``), stored
+    ``"float32"`` (``uqcat.model.batched_engine.BatchedEngine``'s ``state_dtype``);
+    ``spacing`` where the droppers hang, ``"moved"`` (the default; the engine refuses dropper
+    spacing errors) or ``"nominal"`` (the spacing errors left out,
+    ``uqcat.model.installed_catenary.InstalledCatenaryModel``'s ``spacing``). Each is stored
     only when given.
     """
     out: dict[str, Any] = _mesh_settings(t)
-    if "precision" in t.data:
-        out["precision"] = t.string("precision", choices=PRECISIONS)
-    t.used.add("precision")
+    from ..model.installed_catenary import SPACINGS
+
+    for key, choices in (("precision", PRECISIONS), ("spacing", SPACINGS)):
+        if key in t.data:
+            out[key] = t.string(key, choices=choices)
+        t.used.add(key)
     return out
 
 

@@ -25,6 +25,7 @@ from .definition import (
     Point,
     Study,
     StudyError,
+    sobol_samples,
 )
 from .folder import jsonable
 
@@ -500,7 +501,7 @@ def _sobol_plan_of(run: RunData, names: tuple[str, ...], grouping: str) -> Any:
     else:
         groups = tuple(group_labels(names, grouping))
     factors = tuple(dict.fromkeys(groups)) if groups is not None else names
-    return SobolPlan(input_names=names, n_base=int(a["samples"]),
+    return SobolPlan(input_names=names, n_base=sobol_samples(a["samples"], grouping),
                      calc_second_order=bool(a["second_order"]), groups=groups,
                      factors=factors)
 
@@ -548,7 +549,7 @@ def _sobol_from_ledger(run: RunData, data: Any, low: Any, part: str, seed: int
         return res, {"hi": int((~ok_h).sum())}
     from .multifidelity import sobol_partner
 
-    n_lo = int(sobol_partner(a["multifidelity"])[1]["samples"])
+    n_lo = sobol_samples(sobol_partner(a["multifidelity"])[1]["samples"], grouping)
     Yl, ok_l = _complete(low, n_lo * plan.step, plan.step)
     pairs = ok_h & ok_l[:plan.n_base]
     if pairs.sum() < 3:
