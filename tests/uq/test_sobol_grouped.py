@@ -20,6 +20,7 @@ import pytest
 from uqcat.uq.analytic import GroupedQuadratic
 from uqcat.uq.sobol import (
     MULTIFIDELITY,
+    MULTIFIDELITY_COMBINED,
     SALTELLI_JANSEN,
     SobolResult,
     sobol_analyze,
@@ -83,15 +84,24 @@ def test_multifidelity_without_extra_cheap_runs_is_salib():
                            rng=5)
     Y = MODEL(X)
     ref = sobol_analyze(plan, Y, rng=6, n_resamples=100)
-    same = sobol_analyze_mf(plan, Y, Y, rng=6, n_resamples=100)
+    same = sobol_analyze_mf(plan, Y, Y, rng=6, n_resamples=100, first_order="saltelli2010")
     np.testing.assert_allclose(same.S1, ref.S1, rtol=0, atol=1e-12)
     np.testing.assert_allclose(same.ST, ref.ST, rtol=0, atol=1e-12)
     # with more cheap runs, the expensive-only indices stay SALib's on the first N
-    more = sobol_analyze_mf(plan, Y[: 16 * plan.step], LOW(X), rng=6, n_resamples=100)
+    more = sobol_analyze_mf(plan, Y[: 16 * plan.step], LOW(X), rng=6, n_resamples=100,
+                            first_order="saltelli2010")
     ref16 = sobol_analyze(plan, Y[: 16 * plan.step], rng=6, n_resamples=100)
     np.testing.assert_allclose(more.S1_hi, ref16.S1, rtol=0, atol=1e-12)
     np.testing.assert_allclose(more.ST_hi, ref16.ST, rtol=0, atol=1e-12)
     assert more.estimator == MULTIFIDELITY and ref.estimator == SALTELLI_JANSEN
+    # the combined first order (the default): its totals are the same, its first order a
+    # weighted mean of Saltelli's and Janon's, so it moves off Saltelli's
+    comb = sobol_analyze_mf(plan, Y[: 16 * plan.step], LOW(X), rng=6, n_resamples=100)
+    assert comb.estimator == MULTIFIDELITY_COMBINED
+    np.testing.assert_allclose(comb.ST, more.ST, rtol=0, atol=1e-12)
+    assert not np.allclose(comb.S1, more.S1, rtol=0, atol=1e-6)
+    with pytest.raises(ValueError, match="first_order: expected one of combined"):
+        sobol_analyze_mf(plan, Y, Y, first_order="janon")
     assert (more.n_base, more.n_base_lo) == (16, 64)
     assert more.n_evaluations_lo == 64 * plan.step
     back = SobolResult.from_json(more.to_json())
@@ -105,7 +115,7 @@ def repeated():
     for by in GROUPINGS:
         _, first, total = MODEL.grouped_indices(by)
         exact = np.r_[first, total]
-        rows = {"single": [], "mf": [], "hi": []}
+        rows = {"single": [], "mf": [], "hi": [], "saltelli": []}
         for r in range(REPS):
             X, plan = sobol_design(None, M_LO, groups=MODEL.groups(by),
                                    names=MODEL.input_names, rng=1000 + r)
@@ -117,6 +127,10 @@ def repeated():
             rows["mf"].append((np.r_[mf.S1[0], mf.ST[0]], np.r_[mf.S1_conf[0], mf.ST_conf[0]]))
             rows["hi"].append((np.r_[mf.S1_hi[0], mf.ST_hi[0]],
                                np.r_[mf.S1_hi_conf[0], mf.ST_hi_conf[0]]))
+            sa = sobol_analyze_mf(plan, Y[: N_HI * plan.step], LOW(X[: M_LO * plan.step]),
+                                  rng=r + 1, n_resamples=RESAMPLES, first_order="saltelli2010")
+            rows["saltelli"].append((np.r_[sa.S1[0], sa.ST[0]],
+                                     np.r_[sa.S1_conf[0], sa.ST_conf[0]]))
         out[by] = {"exact": exact, **{k: (np.array([e for e, _ in v]), np.array([c for _, c in v]))
                                       for k, v in rows.items()}}
     return out
@@ -129,8 +143,8 @@ def _coverage(repeated, kind):
 
 def test_intervals_cover_the_exact_grouped_indices(repeated):
     # 95 % intervals, 12 designs x (6 + 20 + 22) indices of the three groupings:
-    # measured 0.936 (single fidelity, N = 256) and 0.946 (multifidelity, N = 32, M = 256);
-    # over 40 designs (benchmarks/sobol_grouped.py) 0.949 and 0.939
+    # measured 0.936 (single fidelity, N = 256) and 0.946 (multifidelity, N = 32, M = 256,
+    # Saltelli's first order); over 40 designs (benchmarks/sobol_grouped.py) 0.949 and 0.939
     single = _coverage(repeated, "single")
     mf = _coverage(repeated, "mf")
     assert 0.90 <= single <= 0.99, single
@@ -152,6 +166,23 @@ def test_multifidelity_estimates_are_unbiased_and_reduce_the_variance(repeated):
     # the bootstrap half-widths shrink with the variance
     for d in repeated.values():
         assert d["mf"][1].mean() < 0.7 * d["hi"][1].mean()
+
+
+def test_the_combined_first_order_shrinks_a_large_index_s_error(repeated):
+    """Saltelli's first-order estimator has a large variance for a large index (about
+    S^2 + 2 S a base sample), Janon's a small one ((1 - S^2)^2); their combination keeps the
+    better of the two. On the kind grouping's 0.784 index the standard deviation over 40
+    designs went from 0.108 to 0.035 (``benchmarks/sobol_grouped.py``), on the small
+    indices it stays as it was."""
+    for by, d in repeated.items():
+        k = len(MODEL.grouped_indices(by)[1])
+        comb, salt = d["mf"][0][:, :k].var(axis=0), d["saltelli"][0][:, :k].var(axis=0)
+        assert comb.sum() <= 1.15 * salt.sum(), (by, comb.sum() / salt.sum())
+        if by == "kind":
+            big = int(np.argmax(d["exact"][:k]))
+            assert d["exact"][big] > 0.7 and comb[big] < 0.4 * salt[big]
+        # the totals are the same estimator either way
+        np.testing.assert_allclose(d["mf"][0][:, k:], d["saltelli"][0][:, k:], atol=1e-12)
 
 
 def test_a_constant_output_has_no_indices_and_no_warnings():

@@ -30,7 +30,11 @@ indices are made of is a mean over base samples ``n`` of the centred outputs ``f
     phi_n,g = f(B_n) (f(A_B^g_n) - f(A_n))          (Saltelli 2010, Table 2 (b): E = V_g)
     psi_n,g = (f(A_n) - f(A_B^g_n))^2 / 2           (Jansen 1999: E = VT_g)
 
-so that with ``M = N`` the indices ``phi / V`` and ``psi / V`` are exactly SALib's (tested).
+so that with ``M = N`` the indices ``phi / V`` and ``psi / V`` are exactly SALib's (tested);
+and, for Janon et al.'s (2014) first order, the means of ``f(B_n) f(A_B^g_n)``,
+``(f(B_n) + f(A_B^g_n)) / 2`` and ``(f(B_n)^2 + f(A_B^g_n)^2) / 2``. By default the first
+order is Saltelli's and Janon's combined with the weight of least bootstrap variance, index
+by index: Saltelli's is the better for a small index, Janon's for a large one.
 Each mean ``t`` gets the two-model control variate of multifidelity Monte Carlo (Peherstorfer,
 Willcox and Gunzburger, SIAM J. Sci. Comput. 38 (2016) A3163; Qian et al. 2018, section 3)
 
@@ -39,10 +43,10 @@ Willcox and Gunzburger, SIAM J. Sci. Comput. 38 (2016) A3163; Qian et al. 2018, 
 unbiased for ``E t_hi`` whatever the cheap model, with variance
 ``Var(t_hi) / N (1 - (1 - N / M) rho_t^2)``, ``rho_t`` the correlation of the two models'
 terms over the ``N`` pairs (the weight ``alpha_t`` is estimated from them). The indices are
-the ratios ``phi_MF / V_MF`` and ``psi_MF / V_MF``. Intervals: a bootstrap over base samples,
-the pairs and the cheap-only samples resampled separately and every weight re-estimated in
-each replicate (multinomial counts, so each replicate costs a matrix product), normal
-approximation ``z std`` as SALib's.
+the ratios ``phi_MF / V_MF`` and ``psi_MF / V_MF`` (and Janon's of its means). Intervals: a
+bootstrap over base samples, the pairs and the cheap-only samples resampled separately and
+every weight re-estimated in each replicate (multinomial counts, so each replicate costs a
+matrix product), normal approximation ``z std`` as SALib's.
 """
 
 from __future__ import annotations
@@ -66,6 +70,13 @@ SALTELLI_JANSEN = ("saltelli2010-jansen1999 (SALib): first order Saltelli et al.
                    "total Jansen 1999; bootstrap normal intervals")
 MULTIFIDELITY = ("multifidelity control variate (Qian et al. 2018) of the Saltelli 2010 and "
                  "Jansen 1999 terms; bootstrap normal intervals")
+#: The multifidelity estimator with the combined first order (``first_order="combined"``).
+MULTIFIDELITY_COMBINED = ("multifidelity control variate (Qian et al. 2018) of the Saltelli "
+                          "2010, Janon 2014 and Jansen 1999 terms, first order Saltelli's and "
+                          "Janon's combined with the weight of least variance; bootstrap "
+                          "normal intervals")
+#: First-order estimators of :func:`sobol_analyze_mf`.
+FIRST_ORDER = ("combined", "saltelli2010")
 
 
 @dataclass
@@ -334,23 +345,63 @@ def _outputs_2d(Y: Any, step: int, what: str) -> np.ndarray:
 
 
 def _terms(y: np.ndarray, step: int, k: int) -> np.ndarray:
-    """Per base sample, the terms whose means the indices are made of.
+    """Per base sample, the terms whose means make the indices: ``(n_base, 2 + 5 k)``.
 
-    ``(n_base, 2 k + 2)`` columns ``p, q, phi_1..phi_k, psi_1..psi_k`` of the module
-    docstring, ``y`` centred and scaled as SALib does (by its mean and std over every row).
+    ``p, q, phi_1..k, psi_1..k`` (module docstring), then Janon's ``f(B) f(A_B^g)``,
+    ``(f(B) + f(A_B^g)) / 2`` and ``(f(B)^2 + f(A_B^g)^2) / 2`` for each group ``g``; ``y``
+    centred and scaled as SALib does (by its mean and std over every row).
     """
     sd = y.std()
     f = (y - y.mean()) / (sd if sd > 0 else 1.0)
     R = f.reshape(-1, step)
     A, B, AB = R[:, :1], R[:, step - 1:step], R[:, 1:k + 1]
-    return np.hstack([(A + B) / 2, (A**2 + B**2) / 2, B * (AB - A), 0.5 * (A - AB) ** 2])
+    return np.hstack([(A + B) / 2, (A**2 + B**2) / 2, B * (AB - A), 0.5 * (A - AB) ** 2,
+                      B * AB, (B + AB) / 2, (B**2 + AB**2) / 2])
 
 
 def _indices(t: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """First-order and total indices from the (replicated) means ``t (..., 2 k + 2)``."""
+    """First-order (Saltelli 2010) and total (Jansen 1999) indices from the means ``t``.
+
+    ``t (..., 2 + 5 k)`` the (replicated) means of :func:`_terms`.
+    """
     v = t[..., 1:2] - t[..., :1] ** 2
     with np.errstate(divide="ignore", invalid="ignore"):
-        return t[..., 2:2 + k] / v, t[..., 2 + k:] / v
+        return t[..., 2:2 + k] / v, t[..., 2 + k:2 + 2 * k] / v
+
+
+def _janon(t: np.ndarray, k: int) -> np.ndarray:
+    """First-order indices of Janon et al. (2014) from the means ``t (..., 2 + 5 k)``.
+
+    ``(E[f(B) f(A_B^g)] - m_g^2) / (E[(f(B)^2 + f(A_B^g)^2) / 2] - m_g^2)`` with ``m_g`` the
+    mean of ``(f(B) + f(A_B^g)) / 2``: the two runs that share the group's inputs, their own
+    mean and variance. Asymptotically efficient among such estimators, its variance is
+    small for a large index where Saltelli's is large (Janon, Klein, Lagnoux, Nodet and
+    Prieur, ESAIM: Probab. Stat. 18 (2014) 342-364).
+    """
+    prod, mid, sq = (t[..., 2 + (2 + i) * k:2 + (3 + i) * k] for i in range(3))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (prod - mid**2) / (sq - mid**2)
+
+
+def _combined(point: tuple[np.ndarray, np.ndarray], reps: tuple[np.ndarray, np.ndarray]
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """Two estimates of the same indices combined with the weight of least variance.
+
+    ``point`` the two estimates ``(k,)``, ``reps`` their bootstrap replicates ``(r, k)``
+    (from the same resamples). The weight ``w`` of the first, clipped to ``[0, 1]``,
+    minimises the replicates' variance of ``w e1 + (1 - w) e2``; returns the combined point
+    estimates and replicates.
+    """
+    (e1, e2), (b1, b2) = point, reps
+    ok = np.isfinite(b1) & np.isfinite(b2)
+    w = np.ones(e1.shape)
+    for g in range(e1.size):
+        if ok[:, g].sum() < 3:
+            continue
+        c = np.cov(b1[ok[:, g], g], b2[ok[:, g], g])
+        den = c[0, 0] + c[1, 1] - 2 * c[0, 1]
+        w[g] = np.clip((c[1, 1] - c[0, 1]) / den, 0.0, 1.0) if den > 0 else 1.0
+    return w * e1 + (1 - w) * e2, w * b1 + (1 - w) * b2
 
 
 def _control_variate(w_pair: np.ndarray, w_extra: np.ndarray | None, hi: np.ndarray,
@@ -381,6 +432,7 @@ def sobol_analyze_mf(
     n_resamples: int = 1000,
     rng: SeedLike = None,
     output_names: Sequence[str] | None = None,
+    first_order: str = "combined",
 ) -> SobolResult:
     """Multifidelity Sobol' indices (first order and total).
 
@@ -402,20 +454,32 @@ def sobol_analyze_mf(
     rng : Generator or int
         Seeds the bootstrap (e.g. ``spawn(seed, "sobol/analyze")``).
     output_names : sequence of str, optional
+    first_order : {"combined", "saltelli2010"}
+        The first-order estimator: Saltelli's (2010, SALib's), or that combined with
+        Janon's (2014) with the weight of least bootstrap variance for each index (the
+        default). Saltelli's has a small variance for a small index and a large one for a
+        large index (about ``S^2 + 2 S`` a base sample for an additive Gaussian model, ``S``
+        the index), Janon's the reverse (``(1 - S^2)^2``); the combination is never worse
+        than the better of them, which matters where one group carries most of the
+        variance (the dropper lengths of nu).
 
     Returns
     -------
     SobolResult
         ``S1``, ``ST`` (and their half-widths) from the multifidelity estimator,
-        ``S1_hi``, ``ST_hi`` from the expensive runs alone (SALib's point estimates, the
-        same bootstrap), ``rho`` the correlation of the outputs over the pairs,
-        ``n_base`` = ``N``, ``n_base_lo`` = ``M``.
+        ``S1_hi``, ``ST_hi`` from the expensive runs alone (the same estimators and
+        bootstrap; with ``first_order = "saltelli2010"``, SALib's point estimates), ``rho``
+        the correlation of the outputs over the pairs, ``n_base`` = ``N``, ``n_base_lo`` =
+        ``M``.
     """
     from scipy.stats import norm
 
     if plan.calc_second_order:
         raise ValueError("the multifidelity estimator gives first-order and total indices "
                          "only: design without second order")
+    if first_order not in FIRST_ORDER:
+        raise ValueError(f"first_order: expected one of {', '.join(FIRST_ORDER)}, got "
+                         f"{first_order!r}")
     step, k = plan.step, len(plan.factors)
     Yh = _outputs_2d(Y_hi, step, "Y_hi")
     Yl = _outputs_2d(Y_lo, step, "Y_lo")
@@ -452,14 +516,20 @@ def sobol_analyze_mf(
         if np.ptp(yl) > 0:
             rho[j] = float(np.corrcoef(yh.ravel(), yl.ravel())[0, 1])
         t_mf, t_hi = _control_variate(ones_pair, ones_extra, hi, lo, n, m_base)
-        (S1[j], ST[j]), (S1h[j], STh[j]) = (np.squeeze(a, 0) for a in _indices(t_mf, k)), \
-            (np.squeeze(a, 0) for a in _indices(t_hi, k))
         b_mf, b_hi = _control_variate(w_pair, w_extra, hi, lo, n, m_base)
-        for est, conf in ((_indices(b_mf, k), (S1c, STc)), (_indices(b_hi, k), (S1hc, SThc))):
-            for arr, out in zip(est, conf, strict=True):
-                out[j] = z * np.nanstd(arr, axis=0, ddof=1)
+        for t, b, (s1, s1c, st, stc) in ((t_mf, b_mf, (S1, S1c, ST, STc)),
+                                         (t_hi, b_hi, (S1h, S1hc, STh, SThc))):
+            (first, total), (b_first, b_total) = _indices(t[0], k), _indices(b, k)
+            if first_order == "combined":
+                first, b_first = _combined((first, _janon(t[0], k)),
+                                           (b_first, _janon(b, k)))
+            s1[j], st[j] = first, total
+            s1c[j] = z * np.nanstd(b_first, axis=0, ddof=1)
+            stc[j] = z * np.nanstd(b_total, axis=0, ddof=1)
     return SobolResult(factors=plan.factors, output_names=names, S1=S1, S1_conf=S1c, ST=ST,
                        ST_conf=STc, conf_level=float(conf_level), n_base=n,
-                       n_evaluations=int(Yh.shape[0]), estimator=MULTIFIDELITY,
+                       n_evaluations=int(Yh.shape[0]),
+                       estimator=MULTIFIDELITY_COMBINED if first_order == "combined"
+                       else MULTIFIDELITY,
                        constant=constant, n_base_lo=m_base, n_evaluations_lo=int(Yl.shape[0]),
                        S1_hi=S1h, S1_hi_conf=S1hc, ST_hi=STh, ST_hi_conf=SThc, rho=rho)
