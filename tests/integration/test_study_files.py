@@ -96,11 +96,18 @@ def test_paper_studies_carry_the_paper_settings():
     # by type: 3 groups; by dropper position: 9 droppers + the supports
     assert sobol.n_factors("type") == 3 and sobol.n_factors("dropper") == 10
     assert sobol.n_factors("span") == 20 and sobol.n_inputs() == 379
-    # 8 exact and 32 coarse base samples per grouping, the coarse runs at their cost ratio
+    # base samples by grouping, the partner (the coarse batched engine in float32, the
+    # droppers at their nominal places) at its reference cost ratio
     cost = estimate_cost(sobol)
-    assert cost.runs_by_part["sobol-type"] == 8 * 5
-    assert cost.runs_by_part["sobollo-span"] == 32 * 22
-    assert cost.weights["sobollo-span"] == pytest.approx(0.25)
+    assert cost.runs_by_part["sobol-type"] == 64 * 5
+    assert cost.runs_by_part["sobol-span"] == 8 * 22
+    assert cost.runs_by_part["sobollo-span"] == 64 * 22
+    from uqcat.study.cost import FLOAT32_TIME, REFERENCE_ENGINES
+
+    coarse = (2.0, 2.0)
+    assert cost.weights["sobollo-span"] == pytest.approx(
+        REFERENCE_ENGINES[coarse][0] * FLOAT32_TIME[coarse])
+    assert sobol.build_model(sobol.points[0], fidelity="batched-coarse").spacing == "nominal"
     arm = load_study(ROOT / "studies" / "support-height-steady-arm.toml")
     assert arm.errors.support_mode == "steady_arm_only"
 
