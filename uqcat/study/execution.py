@@ -290,7 +290,7 @@ def study_design(study: Study, model: Any, part: str) -> tuple[np.ndarray, Any]:
         return design(dist, int(a.trials), rule=a.rule,  # type: ignore[arg-type]
                       rng=spawn(study.seed, "design")), None
     if part.startswith(("sobol-", "sobollo-")):  # sobollo: the low-fidelity model
-        from .definition import sobol_samples
+        from .sobol_samples import sobol_samples
 
         grouping = part.split("-", 1)[1]
         samples = a.samples

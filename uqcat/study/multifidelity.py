@@ -297,7 +297,7 @@ def _parse_sobol(sec: Any, *, kind: str, samples: int | Mapping[str, int], group
         name = next(iter(mt.data))
         m, mk = _model_table(mt, name, kind)
         mt.used.add(name)
-    from .definition import parse_sobol_samples
+    from .sobol_samples import parse_sobol_samples
 
     n_lo = parse_sobol_samples(m, groups, minimum=samples)
     if mk == "coarse":

@@ -25,9 +25,9 @@ from .definition import (
     Point,
     Study,
     StudyError,
-    sobol_samples,
 )
 from .folder import jsonable
+from .sobol_samples import sobol_samples
 
 
 @dataclass(frozen=True, eq=False)
