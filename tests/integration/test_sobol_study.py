@@ -263,6 +263,35 @@ def test_a_batched_partner_leaves_the_spacing_errors_out(tmp_path):
         dataclasses.replace(lo, spacing="moved")
 
 
+def test_a_reduced_study_on_its_batched_partner(tmp_path):
+    """The real catenary (3 spans, 1.2 m, 2 ms) with the batched engine as the partner: its
+    rows that differ from the base row in the spacing errors alone give the base row's
+    outputs, to the last bit (the droppers stay where they were)."""
+    path = tmp_path / "s.toml"
+    mf = ('[analysis.multifidelity.models.lo]\nkind = "batched"\nsamples = 4\n'
+          'spacing = "nominal"\n')
+    path.write_text(study_text(["type"], samples=3, n_spans=3, mf=mf,
+                               extra_model="element_length_m = 1.2\ndt_s = 0.002"))
+    out = tmp_path / "out"
+    run = run_study(load_study(path), out, workers=1)
+    assert run.n_failed == 0 and run.n_trials == 3 * 5 + 4 * 5
+    from uqcat.uq.ledger import read_ledger
+    from uqcat.uq.sobol import SobolPlan
+
+    lo = read_ledger(out / "ledger-p000-sobollo-type.sqlite")
+    plan = SobolPlan.from_dict(json.loads(lo.metadata["sobol_plan"]))
+    g = 1 + plan.factors.index("dropper_spacing")  # its A_B row after the A row
+    Y = lo.Y.reshape(4, plan.step, -1)
+    np.testing.assert_array_equal(Y[:, g], Y[:, 0])
+    assert not np.array_equal(Y[:, 1], Y[:, 0])  # the dropper lengths do move it
+    hi = read_ledger(out / "ledger-p000-sobol-type.sqlite").Y.reshape(3, plan.step, -1)
+    assert not np.array_equal(hi[:, g], hi[:, 0])  # the exact runs move the droppers
+    b = json.loads((out / "summary.json").read_text())["points"][0]["outputs"]["nu"][
+        "sobol_by"]["type"]
+    assert (b["n_base"], b["n_base_lo"]) == (3, 4)
+    assert "Janon" in b["estimator"]
+
+
 def test_a_second_order_multifidelity_study_is_refused(tmp_path):
     path = tmp_path / "s.toml"
     mf = "second_order = true\n[analysis.multifidelity]\nsamples = 16\ndt_s = 0.002\n"
