@@ -459,9 +459,10 @@ def sobol_analyze_mf(
         Janon's (2014) with the weight of least bootstrap variance for each index (the
         default). Saltelli's has a small variance for a small index and a large one for a
         large index (about ``S^2 + 2 S`` a base sample for an additive Gaussian model, ``S``
-        the index), Janon's the reverse (``(1 - S^2)^2``); the combination is never worse
-        than the better of them, which matters where one group carries most of the
-        variance (the dropper lengths of nu).
+        the index), Janon's the reverse (``(1 - S^2)^2``); the combination does about as
+        well as the better of them (docs/uq.md: a third of Saltelli's standard deviation on
+        an index of 0.78, the same on small ones), which matters where one group carries
+        most of the variance (the dropper lengths of nu).
 
     Returns
     -------
