@@ -58,10 +58,16 @@ def test_two_groupings_are_summarised(tmp_path, capsys):
     assert set(nu["sobol"]["first"]) == (set(nu["sobol_by"]["type"]["first"])
                                          | set(nu["sobol_by"]["span"]["first"]))
     assert nu["sobol"]["n_base"] == 2
+    # the outputs' moments from the A and B rows of both groupings' base samples
+    assert nu["n"] == 2 * 2 * 2
     assert nu["sobol"]["n_evaluations"] == 2 * (2 + 2) + 2 * (3 + 2)
     # every grouping's runs count towards the point's trials and its plan
     point = summary["points"][0]
     assert point["n_trials"] == point["n_planned"] == nu["sobol"]["n_evaluations"]
+    # the run's wall time is its leg's, kept in the ledger of the first grouping (not the
+    # first ledger by name)
+    assert len(summary["wall_legs_s"]) == 1
+    assert summary["wall_s"] == summary["wall_legs_s"][0]
 
     # the second grouping cut to one base sample of two: the run is unfinished, though its
     # first grouping is whole

@@ -148,8 +148,13 @@ def read_run(out: str | os.PathLike[str]) -> RunData:
         if side.exists():
             spectra[idx] = json.loads(side.read_text())
     assert study is not None
+    # the legs of a run are kept in the ledger of the study's first part
+    # (``execution._record_leg``), which need not come first by name (``sobol-type`` after
+    # ``sobol-span``)
+    leg = next((d.metadata["run"] for d in ledgers.values() if "run" in d.metadata), None)
+    metadata = first_meta if leg is None else {**first_meta, "run": leg}
     return RunData(out=out_dir, study=study, points=[points[i] for i in sorted(points)],
-                   ledgers=ledgers, metadata=first_meta, spectra=spectra)
+                   ledgers=ledgers, metadata=metadata, spectra=spectra)
 
 
 def _output_stats(y: np.ndarray, coverage: Sequence[float], kind: str) -> dict[str, Any]:
@@ -214,6 +219,8 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
             point["nominal_all"] = entry["nominal"]
         main_part = next(p for p in parts if p != "msets"
                          and not p.startswith(("mflo-", "sobollo-")))
+        if a["method"] == "sobol" and f"sobol-{a['groups'][0]}" in parts:
+            main_part = f"sobol-{a['groups'][0]}"  # the study's first grouping, not by name
         data = parts[main_part]
         onames = list(data.output_names)
         for d in parts.values():
@@ -238,14 +245,19 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
                                      for k in point["failures"]}
         Y = data.Y
         if main_part.startswith("sobol-"):
-
-            # moments from the A and B rows of every base sample (distributed as the inputs)
-            k_factors = _n_factors_from(run, data, main_part)
-            step = 2 * k_factors + 2 if a["second_order"] else k_factors + 2
-            rows = np.zeros(data.n_trials, bool)
-            rows[0::step] = True
-            rows[step - 1::step] = True
-            sample = Y[rows]
+            # moments from the A and B rows of every base sample of every grouping (each
+            # grouping draws its own, distributed as the inputs)
+            blocks = []
+            for part, d in parts.items():
+                if not part.startswith("sobol-"):
+                    continue
+                k_factors = _n_factors_from(run, d, part)
+                step = 2 * k_factors + 2 if a["second_order"] else k_factors + 2
+                rows = np.zeros(d.n_trials, bool)
+                rows[0::step] = True
+                rows[step - 1::step] = True
+                blocks.append(d.Y[rows][:, [list(d.output_names).index(n) for n in onames]])
+            sample = np.vstack(blocks)
         else:
             sample = Y
         point["outputs"] = {}
