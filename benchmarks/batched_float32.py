@@ -1,18 +1,21 @@
-"""The batched engine with its per-trial state in float32: time and outputs against float64.
+"""The batched engine in single precision: time and outputs against float64.
 
 The engine's time loop streams three arrays of the catenary's rows times the batch (the
 solution ``Y``, ``K_eff u`` and the mass product's ``W``; 12 MB each for 64 trials on the
 20-span benchmark) through memory every step, while the factor it reads is shared by the
-batch. Held in float32 those arrays move half the bytes; the kernels still accumulate in
-float64 (numba compiles them again for the float32 arrays). This script runs the same
-installed catenaries of scenario (d) through both, alternated in one process, and prints
-each variant's time and how far its outputs move (docs/fast.md, "The state in float32").
+batch. Held in float32 those arrays move half the bytes, the kernels still summing in
+float64 (``float32``, numba compiles them again for the float32 arrays); with the factor,
+the mass and the sums of the catenary's sweeps in float32 as well, a vector instruction
+takes twice the trials (``float32-sums``). This script runs the same installed catenaries
+of scenario (d) through the three, alternated in one process, and prints each variant's
+time and how far its outputs move from float64's (docs/fast.md, "The state in float32",
+"The sums in float32").
 
     python benchmarks/batched_float32.py [--spans 20] [--trials 64] [--rounds 1]
         [--element-length 1.2 --dt 2e-3]
 
-The float32 variant is the engine's ``state_dtype=numpy.float32``; the script switches one
-engine between the two, so both share the same Offline stage and statics code.
+The variants are the engine's ``state_dtype`` and ``sum_dtype``; the script switches one
+engine between them, so all share the same Offline stage and statics code.
 """
 
 from __future__ import annotations
@@ -51,17 +54,20 @@ def main() -> None:
     X = space.from_unit(np.random.default_rng(args.seed).random((args.trials,
                                                                   space.n_inputs)))
     devs = [space.deviations(x) for x in X]
-    variants = {"float64": np.float64, "float32": np.float32}
+    variants = {"float64": (np.float64, np.float64), "float32": (np.float32, np.float64),
+                "float32-sums": (np.float32, np.float32)}
     # compile the float32 specialisations first (numba caches them)
     small_cat = vary(cat, n_spans=2)
     small = be.BatchedEngine.build(small_cat, panto, speed_kmh=300.0, uplift_n=168.47,
                                    state_dtype=np.float32)
     small_space = error_space(small_cat, {"dropper_length": 6.6e-3})
-    small.run([small_space.deviations(np.zeros(small_space.n_inputs))])
+    for sums in (np.float64, np.float32):
+        small.sum_dtype = np.dtype(sums)
+        small.run([small_space.deviations(np.zeros(small_space.n_inputs))])
     out, times = {}, {k: [] for k in variants}
     for r in range(args.rounds):
-        for name, dtype in variants.items():
-            engine.state_dtype = np.dtype(dtype)
+        for name, (state, sums) in variants.items():
+            engine.state_dtype, engine.sum_dtype = np.dtype(state), np.dtype(sums)
             t0 = time.perf_counter()
             out[name] = engine.run(devs, batch_size=args.trials)
             times[name].append(time.perf_counter() - t0)
@@ -69,13 +75,17 @@ def main() -> None:
                   f"{times[name][-1] / args.trials:.3f} s a trial", flush=True)
     best = {k: min(v) for k, v in times.items()}
     print(f"{args.trials} trials of scenario (d) on {args.spans} spans, {cat.element_length:g} m "
-          f"elements and a {args.dt * 1e3:g} ms step, in one batch: float32 "
-          f"{best['float32'] / best['float64']:.3f} of float64's time (best of {args.rounds})")
-    for k in ("nu", "dz_max_mm", "f_max_n", "f_std_n"):
-        a, b = np.asarray(out["float64"][k]), np.asarray(out["float32"][k])
-        print(f"{k}: largest change {np.max(np.abs(b - a)):.3g}, median "
-              f"{np.median(np.abs(b - a)):.3g}, against a spread of {a.std(ddof=1):.3g} "
-              f"(correlation {np.corrcoef(a, b)[0, 1]:.7f})")
+          f"elements and a {args.dt * 1e3:g} ms step, in one batch, against float64's time "
+          f"(best of {args.rounds}): " + ", ".join(
+              f"{k} {best[k] / best['float64']:.3f}" for k in variants if k != "float64"))
+    for name in variants:
+        if name == "float64":
+            continue
+        for k in ("nu", "dz_max_mm", "f_max_n", "f_std_n"):
+            a, b = np.asarray(out["float64"][k]), np.asarray(out[name][k])
+            print(f"{name} {k}: largest change {np.max(np.abs(b - a)):.3g}, median "
+                  f"{np.median(np.abs(b - a)):.3g}, against a spread of "
+                  f"{a.std(ddof=1):.3g} (correlation {np.corrcoef(a, b)[0, 1]:.7f})")
 
 
 if __name__ == "__main__":

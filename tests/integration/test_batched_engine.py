@@ -297,3 +297,22 @@ def test_a_float32_state_moves_the_outputs_by_far_less_than_the_engine_errs(smal
     assert not np.array_equal(a["nu"], b["nu"])
     with pytest.raises(ValueError, match="state_dtype"):
         BatchedEngine(cat, panto, **OPERATION, state_dtype=np.float16)
+
+
+def test_sums_in_float32_move_the_outputs_by_less_than_the_engine_errs(small):
+    """``sum_dtype=float32``: the catenary's sweeps sum in single precision too; nu within
+    the engine's scatter from the exact solver (2e-4, docs/fast.md) of the float64 engine's
+    and of the float32 state's, and it changes them. Refused with a float64 state."""
+    cat, panto = small
+    devs = _deviations(cat, 3, seed=6)
+    a = BatchedEngine.build(cat, panto, **OPERATION).run(devs)
+    engine = BatchedEngine.build(cat, panto, **OPERATION, state_dtype=np.float32)
+    b = engine.run(devs)
+    engine.sum_dtype = np.dtype(np.float32)
+    c = engine.run(devs)
+    for ref in (a, b):
+        np.testing.assert_allclose(c["nu"], ref["nu"], rtol=0, atol=2e-4)
+        assert not np.array_equal(c["nu"], ref["nu"])
+    with pytest.raises(ValueError, match="sum_dtype: expected float64, or float32 with a "
+                                         "float32 state"):
+        BatchedEngine(cat, panto, **OPERATION, sum_dtype=np.float32)

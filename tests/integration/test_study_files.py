@@ -260,8 +260,8 @@ BROKEN = [
      "element_length_m: "),
     ("mf-batched-precision", "c", "trials = 20", "trials = 20\n"
      '[analysis.multifidelity.models.b]\nkind = "batched"\nprecision = "float16"',
-     "analysis.multifidelity.models.b.precision: expected one of float64, float32, got "
-     "'float16'"),
+     "analysis.multifidelity.models.b.precision: expected one of float64, float32, "
+     "float32-sums, got 'float16'"),
     # the model tables of Monte Carlo and Sobol' studies are read by one helper: both paths
     ("mf-bad-model-name", "a", "trials = 20", "trials = 20\n"
      '[analysis.multifidelity.models."lo w"]\nc = 1', "analysis.multifidelity.models.lo w: "
@@ -371,9 +371,10 @@ def test_a_batched_model_on_a_mesh_and_step_of_its_own(tmp_path):
 
 
 def test_a_batched_model_in_float32(tmp_path):
-    """``precision = "float32"``: the engine's state arrays in single precision, and the
-    check's cost ratio the measured fraction of the float64 engine's."""
-    from uqcat.study.cost import FLOAT32_TIME, REFERENCE_ENGINES
+    """``precision = "float32"``: the engine's state arrays in single precision,
+    ``"float32-sums"`` its sums too, and the check's cost ratios the measured fractions of
+    the float64 engine's."""
+    from uqcat.study.cost import FLOAT32_SUMS_TIME, FLOAT32_TIME, REFERENCE_ENGINES
     from uqcat.study.multifidelity import build_low
 
     text = GOOD_CATENARY.replace("trials = 20", "trials = 20\n"
@@ -386,7 +387,15 @@ def test_a_batched_model_in_float32(tmp_path):
     assert models["bc"]["precision"] == "float32" and models["b"]["precision"] == "float64"
     low = build_low(study, study.points[0], "bc")
     assert low.state_dtype == "float32" and low.engine().state_dtype == np.float32
+    assert low.sum_dtype == "float64" and low.engine().sum_dtype == np.float64
     assert build_low(study, study.points[0], "b").state_dtype == "float64"
+    sums = load_study(write(tmp_path, text.replace('precision = "float32"',
+                                                   'precision = "float32-sums"')))
+    low = build_low(sums, sums.points[0], "bc")
+    assert (low.state_dtype, low.sum_dtype) == ("float32", "float32")
+    assert low.engine().sum_dtype == np.float32
+    assert estimate_cost(sums, workers=1).weights["mflo-bc"] == pytest.approx(
+        REFERENCE_ENGINES[(2.0, 2.0)][0] * FLOAT32_SUMS_TIME[(2.0, 2.0)])
     cost = estimate_cost(study, workers=1)
     assert cost.weights["mflo-bc"] == pytest.approx(
         REFERENCE_ENGINES[(2.0, 2.0)][0] * FLOAT32_TIME[(2.0, 2.0)])

@@ -292,7 +292,7 @@ def _history_forward(indptr: np.ndarray, indices: np.ndarray, hu: np.ndarray, hv
     ``j0:j1``.
     """
     B = U.shape[1]
-    acc = np.empty(B)
+    acc = np.empty(B, cols.dtype)  # the sums in the factor's type
     for j in range(j0, j1):
         for t in range(B):
             acc[t] = 0.0
@@ -333,7 +333,7 @@ def _tied_history_forward(m_ptr: np.ndarray, m_ring: np.ndarray, m_val: np.ndarr
     the state is swept once a step and ``Z`` never leaves the ring.
     """
     B = W.shape[1]
-    acc = np.empty(B)
+    acc = np.empty(B, cols.dtype)  # the sums in the factor's type
     ahead = 0
     for j in range(n):
         stop = min(j + reach + 1, n)
@@ -390,7 +390,7 @@ def _backward(rows: np.ndarray, reach: np.ndarray, Y: np.ndarray, j0: int, j1: i
     zero beyond it).
     """
     B = Y.shape[1]
-    acc = np.empty(B)
+    acc = np.empty(B, rows.dtype)  # the sums in the factor's type
     for i in range(j1 - 1, j0 - 1, -1):
         ii = i - j0
         for t in range(B):
@@ -820,10 +820,16 @@ class BatchedEngine:
         rounding on a nominal batch of one).
     state_dtype : {numpy.float64, numpy.float32}
         The type of the three arrays of the batch's state the loop streams every step (the
-        solution, ``K_eff u`` and the mass product's ``W``); the kernels accumulate in
-        float64 either way. float32 moves half the bytes and the outputs by far less than
-        the engine's own error (``docs/fast.md``, "The state in float32"); float64, the
+        solution, ``K_eff u`` and the mass product's ``W``); the kernels sum in float64
+        (``sum_dtype``). float32 moves half the bytes and the outputs by far less than the
+        engine's own error (``docs/fast.md``, "The state in float32"); float64, the
         default, is the engine every cost and correlation of the docs was measured on.
+    sum_dtype : {numpy.float64, numpy.float32}
+        The type the catenary's sweeps, mass product and advance sum in. float32 (with a
+        float32 state only) has them read the factor and the mass in float32 as well: twice
+        the trials a vector instruction; the pantograph's rows, the contact problem and the
+        statics stay in float64. Measured in ``docs/fast.md`` ("The sums in float32"): it
+        pays on the coarse mesh and step, and costs the engine on the study's.
 
     Attributes
     ----------
@@ -844,7 +850,7 @@ class BatchedEngine:
                  dt: float = 1e-3, statics: str = "newton", corrections: bool = True,
                  batch_size: int = DEFAULT_BATCH_SIZE,
                  response_rtol: float = DEFAULT_RESPONSE_RTOL,
-                 state_dtype: Any = np.float64) -> None:
+                 state_dtype: Any = np.float64, sum_dtype: Any = np.float64) -> None:
         if statics not in STATICS:
             raise ValueError(f"statics: expected one of {', '.join(STATICS)}, got {statics!r}")
         if not (isinstance(batch_size, int) and batch_size >= 1):
@@ -864,6 +870,11 @@ class BatchedEngine:
         self.state_dtype = np.dtype(state_dtype)
         if self.state_dtype not in (np.float64, np.float32):
             raise ValueError(f"state_dtype: expected float64 or float32, got {state_dtype!r}")
+        self.sum_dtype = np.dtype(sum_dtype)
+        if self.sum_dtype not in (np.float64, np.float32) or (
+                self.sum_dtype == np.float32 and self.state_dtype != np.float32):
+            raise ValueError(f"sum_dtype: expected float64, or float32 with a float32 state, "
+                             f"got {sum_dtype!r} with state_dtype {self.state_dtype}")
         self.last_run = BatchedRun()
         self._sens = None
         self._build()
@@ -1488,6 +1499,13 @@ class BatchedEngine:
         kd = self._kd
         pcols, prows, pfirst, preach = self._pant_factor
         cols, rows = self._cols[:n], self._rows[:n]
+        m_val, tie_keff, zy_c, zu_c = self._m_val, self._tie_keff, zy, zu
+        if self.sum_dtype == np.float32:
+            # the catenary's sweeps, mass product and advance in single precision too: the
+            # kernels sum in the factor's type, and 8 trials fill a vector register where 4
+            # did (the pantograph's rows stay in float64)
+            cols, rows, m_val = (a.astype(np.float32) for a in (cols, rows, m_val))
+            tie_keff, zy_c, zu_c = (np.float32(v) for v in (tie_keff, zy, zu))
         first, reach = self._env[0][:n], self._env[1][:n]
         # Newmark's advance of a step is done in the next step's forward sweep (the
         # pantograph's after it)
@@ -1495,9 +1513,9 @@ class BatchedEngine:
         for k in range(1, n_steps + 1):
             _step_forces(F, self._frow, FC, model.i_up, self.uplift_n, k, widx, w,
                          model.i_head, b_index, b_coef, f, self._corr_rows, g1, g2)
-            _tied_history_forward(self._m_ptr, self._m_ring, self._m_val, self._tie_keff, KU,
-                                  W, ZR, self._wmap, UW, ZW, F, self._frow, cols, first, kd,
-                                  Y, n, zy, zu, self._reach)
+            _tied_history_forward(self._m_ptr, self._m_ring, m_val, tie_keff, KU, W, ZR,
+                                  self._wmap, UW, ZW, F, self._frow, cols, first, kd, Y, n,
+                                  zy_c, zu_c, self._reach)
             if pending:
                 _advance(Up, Zp, Y[n:], zy, zu, 0, N - n)
             _history_forward(self._indptr, self._indices, self._hu, self._hv, Up, Zp, F,

@@ -68,6 +68,9 @@ class InstalledCatenaryModel:
     state_dtype : {"float64", "float32"}
         The batched engine's state arrays (``BatchedEngine``'s ``state_dtype``); the exact
         solvers ignore it.
+    sum_dtype : {"float64", "float32"}
+        The type the batched engine's catenary sweeps sum in (``BatchedEngine``'s
+        ``sum_dtype``; float32 with a float32 state only); the exact solvers ignore it.
     spacing : {"moved", "nominal"}
         Where the droppers hang: ``"moved"`` by their dropper spacing errors, or every one
         at its ``"nominal"`` place, the spacing errors left out (still inputs, their values
@@ -86,6 +89,7 @@ class InstalledCatenaryModel:
     fixed: Mapping[str, float] | None = None
     dt: float = 1e-3
     state_dtype: str = "float64"
+    sum_dtype: str = "float64"
     spacing: str = "moved"
     space: ErrorSpace = field(init=False, repr=False)
     timings: dict[str, float] = field(init=False, repr=False, default_factory=dict)
@@ -97,6 +101,9 @@ class InstalledCatenaryModel:
         if self.state_dtype not in ("float64", "float32"):
             raise ValueError(f"state_dtype: expected 'float64' or 'float32', got "
                              f"{self.state_dtype!r}")
+        if self.sum_dtype not in ("float64", self.state_dtype):
+            raise ValueError(f"sum_dtype: expected 'float64', or 'float32' with state_dtype "
+                             f"'float32', got {self.sum_dtype!r}")
         self.operation = Operation(speed_kmh=self.speed_kmh, uplift_n=self.uplift_n)
         self.space = error_space(self.catenary, self.errors, support_mode=self.support_mode,
                                  fixed=self.fixed)
@@ -194,10 +201,11 @@ class InstalledCatenaryModel:
         from .batched_engine import BatchedEngine
 
         key = ("batched_engine", self.catenary, self.pantograph, self.operation, self.dt,
-               self.state_dtype)
+               self.state_dtype, self.sum_dtype)
         return worker_cache(key, lambda: BatchedEngine.build(
             self.catenary, self.pantograph, speed_kmh=self.speed_kmh,
-            uplift_n=self.uplift_n, dt=self.dt, state_dtype=self.state_dtype))
+            uplift_n=self.uplift_n, dt=self.dt, state_dtype=self.state_dtype,
+            sum_dtype=self.sum_dtype))
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         """Outputs ``(n_trials, n_outputs)`` of the errors ``X (n_trials, n_inputs)`` [m]."""
@@ -223,7 +231,7 @@ class InstalledCatenaryModel:
     def nominal_outputs(self) -> dict[str, float]:
         """Outputs of the nominal catenary (no errors at all), computed once per process."""
         key = ("nominal_outputs", self.catenary, self.pantograph, self.operation, self.solver,
-               self.dt, self.state_dtype)
+               self.dt, self.state_dtype, self.sum_dtype)
 
         def build() -> dict[str, float]:
             if self.solver == "batched":

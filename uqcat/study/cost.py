@@ -18,8 +18,9 @@ from .definition import (
     runs_per_point,
 )
 
-__all__ = ["BATCHED_COST_RATIO", "FLOAT32_TIME", "PROBE_REFERENCE_S", "REFERENCE_ENGINES",
-           "SCENARIO_CORRELATIONS", "SPACING_SECONDS", "SPEED_CORRELATIONS", "WORKER_SLOWDOWN",
+__all__ = ["BATCHED_COST_RATIO", "FLOAT32_SUMS_TIME", "FLOAT32_TIME", "PRECISION_TIME",
+           "PROBE_REFERENCE_S", "REFERENCE_ENGINES", "SCENARIO_CORRELATIONS", "SPACING_SECONDS",
+           "SPEED_CORRELATIONS", "WORKER_SLOWDOWN",
            "CostEstimate", "estimate_cost", "low_cost_ratio", "machine_factor",
            "predicted_allocation", "reference_scenario", "reference_speed", "runs_per_point",
            "scenario_of"]
@@ -39,6 +40,15 @@ REFERENCE_ENGINES = {(1.0, 1.0): (BATCHED_COST_RATIO, 0.99906),
 #: idle machine (0.726; 0.92 in one round with three processes on the two cores). Another
 #: mesh takes the larger of the two.
 FLOAT32_TIME = {(1.0, 1.0): 0.790, (2.0, 2.0): 0.726}
+
+#: The same with ``precision = "float32-sums"`` (the catenary sweeps summing in float32 too):
+#: ``benchmarks/batched_float32.py`` again, the three variants alternated in one process,
+#: alone on the machine (docs/fast.md, "The sums in float32"; best of 3 on 1.2 m and 2 ms,
+#: where the same run put float32 at 0.695; one round on the study's mesh, float32 0.763).
+FLOAT32_SUMS_TIME = {(1.0, 1.0): 0.628, (2.0, 2.0): 0.521}
+
+#: a batched model's ``precision`` -> its time against float64's, by engine key
+PRECISION_TIME = {"float32": FLOAT32_TIME, "float32-sums": FLOAT32_SUMS_TIME}
 
 #: The correlation of nu of the same two engines on 100 installed catenaries of the other
 #: scenarios of section 6.1 measured side by side (``benchmarks/lowfi_vs_exact.py
@@ -322,12 +332,13 @@ def _precision_factor(spec: Mapping[str, object], key: tuple[float, float] | Non
                       ) -> float:
     """A batched model's time against the float64 engine's on the mesh ``key``.
 
-    :data:`FLOAT32_TIME`'s for ``precision = "float32"``, the larger of them on a mesh it
-    does not have.
+    :data:`PRECISION_TIME`'s for its ``precision`` (1 for float64), the largest of them on a
+    mesh it does not have.
     """
-    if spec.get("precision") != "float32":
+    table = PRECISION_TIME.get(str(spec.get("precision", "float64")))
+    if table is None:
         return 1.0
-    return FLOAT32_TIME.get(key, max(FLOAT32_TIME.values()))
+    return table.get(key, max(table.values()))
 
 
 def reference_speed(study: Study) -> float:

@@ -23,8 +23,10 @@ from typing import Any
 import numpy as np
 
 ESTIMATORS = ("mfmc", "acvmf")
-#: the types of a batched model's state arrays (``precision``)
-PRECISIONS = ("float64", "float32")
+#: a batched model's ``precision``: the types of the engine's state arrays and of its sums
+#: (``uqcat.model.batched_engine.BatchedEngine``'s ``state_dtype``, ``sum_dtype``)
+PRECISIONS = {"float64": ("float64", "float64"), "float32": ("float32", "float64"),
+              "float32-sums": ("float32", "float32")}
 #: default threshold of the probability estimated per output (``P(y > t)``), catenary
 DEFAULT_EXCEEDANCE = {"t_cl_percent": 0.0}
 PART_PREFIX = "mflo-"
@@ -60,11 +62,13 @@ def _build_batched(study: Any, point: Any, settings: Mapping[str, Any]) -> Any:
     static state and contact problem, one factorised nominal operator for a batch of trials.
     With ``element_length_m`` and/or ``dt_s``, on that mesh and step (the coarse model's
     settings, :func:`_build_coarse`); with ``precision = "float32"``, its state arrays in
-    single precision; with ``spacing = "nominal"``, every dropper at its nominal place (the
-    engine cannot move them; the study's exact trials carry the spacing errors).
+    single precision, with ``"float32-sums"`` its catenary sweeps' sums too; with
+    ``spacing = "nominal"``, every dropper at its nominal place (the engine cannot move
+    them; the study's exact trials carry the spacing errors).
     """
+    state, sums = PRECISIONS[settings.get("precision", "float64")]
     return dataclasses.replace(_build_coarse(study, point, settings), solver="batched",
-                               state_dtype=settings.get("precision", "float64"),
+                               state_dtype=state, sum_dtype=sums,
                                spacing=settings.get("spacing", "moved"))
 
 
@@ -393,8 +397,9 @@ def _mesh_settings(t: Any, *, always: bool = False) -> dict[str, float | None]:
 def _batched_settings(t: Any) -> dict[str, Any]:
     """A batched model table's mesh and step (:func:`_mesh_settings`), ``precision``, ``spacing``.
 
-    ``precision`` is the type of the engine's state arrays, ``"float64"`` (the default) or
-    ``"float32"`` (``uqcat.model.batched_engine.BatchedEngine``'s ``state_dtype``);
+    ``precision`` is the type of the engine's state arrays and sums, ``"float64"`` (the
+    default), ``"float32"`` (the state; ``uqcat.model.batched_engine.BatchedEngine``'s
+    ``state_dtype``) or ``"float32-sums"`` (the catenary sweeps' sums too, ``sum_dtype``);
     ``spacing`` where the droppers hang, ``"moved"`` (the default; the engine refuses dropper
     spacing errors) or ``"nominal"`` (the spacing errors left out,
     ``uqcat.model.installed_catenary.InstalledCatenaryModel``'s ``spacing``). Each is stored
@@ -403,7 +408,7 @@ def _batched_settings(t: Any) -> dict[str, Any]:
     out: dict[str, Any] = _mesh_settings(t)
     from ..model.installed_catenary import SPACINGS
 
-    for key, choices in (("precision", PRECISIONS), ("spacing", SPACINGS)):
+    for key, choices in (("precision", tuple(PRECISIONS)), ("spacing", SPACINGS)):
         if key in t.data:
             out[key] = t.string(key, choices=choices)
         t.used.add(key)
