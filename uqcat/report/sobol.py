@@ -132,6 +132,27 @@ def _pm(block: Mapping[str, Any], key: str, f: str) -> str:
     return f"{_num(v):.2f}" + (f" ± {_num(c):.2f}" if c is not None else "")
 
 
+def _leaders(block: Mapping[str, Any], where: str) -> list[str]:
+    """The groups whose total index stands out of the others' intervals, as a clause.
+
+    One or two groups whose intervals lie above every other group's; if none does, that the
+    intervals are too wide to rank the groups (a handful of base samples: the largest
+    estimate alone is noise).
+    """
+    st = {f: _num(v) for f, v in block["total"].items()}
+    ct = {f: _num(block["total_conf"][f]) for f in st}
+    if not st or not all(math.isfinite(v) for v in (*st.values(), *ct.values())):
+        return []
+    ranked = sorted(st, key=st.__getitem__, reverse=True)
+    for k in (1, 2):
+        rest = [st[f] + ct[f] for f in ranked[k:]]
+        if len(ranked) > k and min(st[f] - ct[f] for f in ranked[:k]) > max(rest):
+            lead = " and ".join(f"{f} (total {_pm(block, 'total', f)})" for f in ranked[:k])
+            return [f"{where}, {lead} {'leads' if k == 1 else 'lead'}"]
+    return [f"{where}, the intervals are too wide to rank the groups (± {ct[ranked[0]]:.2f} "
+            f"on the largest total, N = {block.get('n_base')} base samples)"]
+
+
 def sentence(name: str, by: Mapping[str, Mapping[str, Any]],
              window_m: Sequence[float] | None, span_length_m: float | None) -> str:
     """What dominates the variance of one output, in a sentence or two (plain text)."""
@@ -158,11 +179,7 @@ def sentence(name: str, by: Mapping[str, Mapping[str, Any]],
             parts.append(f"interactions between the {main} groups about {rest:.2f} of the "
                          "variance (1 − Σ first order)")
     if "dropper" in by:
-        st = {f: _num(v) for f, v in by["dropper"]["total"].items()}
-        if all(math.isfinite(v) for v in st.values()):
-            ranked = sorted(st, key=st.__getitem__, reverse=True)[:2]
-            parts.append("by position, " + " and ".join(ranked) + " lead (total "
-                         + ", ".join(f"{st[f]:.2f}" for f in ranked) + ")")
+        parts.extend(_leaders(by["dropper"], "by position"))
     if "span" in by and window_m is not None and span_length_m:
         s1 = {_span_number(f): _num(v) for f, v in by["span"]["first"].items()}
         if all(math.isfinite(v) for v in s1.values()) and sum(s1.values()) > 0:
