@@ -253,9 +253,10 @@ def test_a_report_of_an_unfinished_sobol_run_says_so(tmp_path, capsys):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, sig, capsys):
-    # 400 trials of 15 ms in chunks of 5: about 6 s, long enough to be interrupted even on
-    # a loaded machine (with 200, a starved test process once saw the run end first)
-    study = mc_study(tmp_path, trials=400, sleep=0.015, chunk=5, source="sample")
+    # 400 trials of 40 ms in chunks of 5: about 8 s on two workers, long enough to be
+    # interrupted even on a loaded machine (with 200 of 15 ms, and then 400, a test process
+    # starved by the suite's other workers saw every trial committed before its signal)
+    study = mc_study(tmp_path, trials=400, sleep=0.04, chunk=5, source="sample")
     ref = tmp_path / "ref"
     assert main(["run", str(study), "--out", str(ref), "--quiet"]) == 0
     out = tmp_path / "cut"
