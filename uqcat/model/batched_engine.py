@@ -828,8 +828,10 @@ class BatchedEngine:
         The type the catenary's sweeps, mass product and advance sum in. float32 (with a
         float32 state only) has them read the factor and the mass in float32 as well: twice
         the trials a vector instruction; the pantograph's rows, the contact problem and the
-        statics stay in float64. Measured in ``docs/fast.md`` ("The sums in float32"): it
-        pays on the coarse mesh and step, and costs the engine on the study's.
+        statics stay in float64. Measured in ``docs/fast.md`` ("The sums in float32"): on
+        1.2 m elements and a 2 ms step 0.75 of the float32 state's time, nu moved by 5.5e-5
+        at most; on 0.6 m and 1 ms it moves nu by up to 1.7e-4 and dz_max's correlation
+        with float64 falls to 0.9988, too much for the fine engine.
 
     Attributes
     ----------
