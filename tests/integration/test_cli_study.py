@@ -253,15 +253,17 @@ def test_a_report_of_an_unfinished_sobol_run_says_so(tmp_path, capsys):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
 def test_interrupted_then_resumed_equals_uninterrupted(tmp_path, sig, capsys):
-    # 400 trials of 40 ms in chunks of 5: about 8 s on two workers, long enough to be
-    # interrupted even on a loaded machine (with 200 of 15 ms, and then 400, a test process
-    # starved by the suite's other workers saw every trial committed before its signal)
-    study = mc_study(tmp_path, trials=400, sleep=0.04, chunk=5, source="sample")
+    # 400 trials of 15 ms in chunks of 5: about 6 s, long enough to be interrupted even on
+    # a loaded machine (with 200, a starved test process once saw the run end first)
+    study = mc_study(tmp_path, trials=400, sleep=0.015, chunk=5, source="sample")
     ref = tmp_path / "ref"
     assert main(["run", str(study), "--out", str(ref), "--quiet"]) == 0
     out = tmp_path / "cut"
+    # SIGINT as a terminal's Ctrl-C gives it: a suite started in the background of a shell
+    # without job control has SIGINT ignored, which the run would inherit
     proc = subprocess.Popen([*RUN, "run", str(study), "--out", str(out), "--quiet"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     ledger = out / "ledger-p000-mc.sqlite"
     deadline = time.monotonic() + 60
     while _committed(ledger) < 20 and proc.poll() is None and time.monotonic() < deadline:
