@@ -71,11 +71,18 @@ def test_two_groupings_are_summarised(tmp_path, capsys):
 
     # the second grouping cut to one base sample of two: the run is unfinished, though its
     # first grouping is whole
+    # and one run of the first base sample failed
     with sqlite3.connect(out / "ledger-p000-sobol-span.sqlite") as con:
         con.execute("DELETE FROM trials WHERE idx >= 5")  # one base sample, 3 + 2 runs
+        con.execute("UPDATE trials SET status = 'failed', outputs = NULL, "
+                    "error = 'diverged: the contact force left its bounds' WHERE idx = 2")
     capsys.readouterr()
     assert main(["report", str(out)]) == 0
     assert "the run is unfinished (13 of 18 trials" in capsys.readouterr().err
     point = json.loads((out / "summary.json").read_text())["points"][0]
-    assert point["sobol_failed"] == ["sobol-span"]  # one base sample gives no indices
+    assert point["sobol_failed"] == ["sobol-span"]  # no complete base sample is left
     assert set(point["outputs"]["nu"]["sobol_by"]) == {"type"}
+    # the point's runs and failures are those of both groupings, not of the first alone
+    assert (point["n_trials"], point["n_ok"]) == (13, 12)
+    assert point["failures"] == {"diverged": 1}
+    assert point["failure_examples"]["diverged"].endswith("left its bounds")

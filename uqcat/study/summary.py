@@ -231,15 +231,18 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
             for i in d.indices[bad]:
                 reason = d.errors.get(int(i), "failed").split(":", 1)[0]
                 reasons[reason] = reasons.get(reason, 0) + 1
-        ok = data.status == "ok"
         point["n_trials"] = data.n_trials
-        point["n_ok"] = int(ok.sum())
         # the trials the study asks of this part; more than n_trials: the run is unfinished
         if a["method"] == "monte_carlo" and a.get("trials") is not None:
             point["n_planned"] = int(a["trials"])
         elif main_part.startswith("sobol-"):  # every grouping's design, those not begun too
             point["n_trials"], point["n_planned"] = _sobol_progress(run, parts, data)
-        why = [data.errors.get(int(i), "failed") for i in data.indices[~ok]]
+        # a Sobol' point's runs and failures are those of every grouping's exact design
+        failed_in = ([d for p, d in parts.items() if p.startswith("sobol-")]
+                     if main_part.startswith("sobol-") else [data])
+        point["n_ok"] = sum(int((d.status == "ok").sum()) for d in failed_in)
+        why = [d.errors.get(int(i), "failed") for d in failed_in
+               for i in d.indices[d.status != "ok"]]
         point["failures"] = dict(sorted(Counter(r.split(":", 1)[0] for r in why).items()))
         point["failure_examples"] = {k: next(r for r in why if r.split(":", 1)[0] == k)
                                      for k in point["failures"]}
@@ -251,8 +254,7 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
             for part, d in parts.items():
                 if not part.startswith("sobol-"):
                     continue
-                k_factors = _n_factors_from(run, d, part)
-                step = 2 * k_factors + 2 if a["second_order"] else k_factors + 2
+                step = _sobol_plan(run, d, part).step
                 rows = np.zeros(d.n_trials, bool)
                 rows[0::step] = True
                 rows[step - 1::step] = True
@@ -434,20 +436,6 @@ def _label(values: Mapping[str, Any]) -> str:
     return Point(index=0, speed_kmh=values.get("speed_kmh"), uplift_n=values.get("uplift_n"),
                  changes={k: v for k, v in values.items()
                           if k not in ("speed_kmh", "uplift_n")}).label()
-
-
-def _n_factors_from(run: RunData, data: Any, part: str) -> int:
-    from ..model.error_space import group_labels
-
-    grouping = part[len("sobol-"):]
-    st = run.study
-    if "sobol_plan" in data.metadata:  # the plan the design was drawn with
-        return len(json.loads(data.metadata["sobol_plan"])["factors"])
-    if grouping == "inputs":
-        return len(data.input_names)
-    if grouping == "table":
-        return len(st["analysis"]["group_table"])
-    return len(dict.fromkeys(group_labels(data.input_names, grouping)))
 
 
 def _sobol_block(res: Any, j: int, dropped: Mapping[str, int],
