@@ -33,3 +33,26 @@ def test_a_position_leads_only_out_of_the_others_intervals():
     two = _block([0.5, 0.45, 0.02, 0.01], [0.1, 0.1, 0.02, 0.02])
     assert "dropper=1 (total 0.50 ± 0.10) and dropper=2 (total 0.45 ± 0.10) lead" in sentence(
         "nu", {"type": TYPE, "dropper": two}, None, None)
+
+
+def test_the_spans_outside_the_window_are_bounded_by_their_totals():
+    # nu of the study's span grouping (8 base samples), spans 1-4 and 16-20 outside the
+    # window [275, 825] m of 55 m spans: first-order indices as wide as the indices, totals
+    # tight where they are small
+    total = [0.00, 0.00, 0.02, 0.02, 0.05, 0.10, 0.14, 0.14, 0.20, 0.09, 0.12, 0.14, 0.06,
+             0.17, 0.10, 0.01, 0.00, 0.00, 0.00, 0.00]
+    conf = [0.00, 0.02, 0.01, 0.02, 0.04, 0.07, 0.09, 0.09, 0.44, 0.07, 0.08, 0.09, 0.08,
+            0.09, 0.06, 0.01, 0.00, 0.00, 0.00, 0.00]
+    names = [f"span={k}" for k in range(1, 21)]
+    span = {"first": dict.fromkeys(names, 0.05), "first_conf": dict.fromkeys(names, 0.2),
+            "total": dict(zip(names, total, strict=True)),
+            "total_conf": dict(zip(names, conf, strict=True)), "n_base": 8}
+    text = sentence("nu", {"type": TYPE, "span": span}, [275.0, 825.0], 55.0)
+    assert "outside the measurement window no span's total index reaches above 0.09 (span 5" \
+        in text
+    # a span inside the window does not count, however large
+    span["total_conf"]["span=9"] = 5.0
+    assert "above 0.09 (span 5" in sentence("nu", {"type": TYPE, "span": span},
+                                             [275.0, 825.0], 55.0)
+    # no window stored: nothing said about it
+    assert "window" not in sentence("nu", {"type": TYPE, "span": span}, None, None)

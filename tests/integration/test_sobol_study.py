@@ -195,7 +195,7 @@ def test_multifidelity_study_with_every_grouping(tmp_path, cheap):
     # headless Chromium: every figure decodes, the page raises no error
     assert check_page(tmp_path / "out") == len(figures)
     html = (tmp_path / "out" / "report.html").read_text()
-    assert "measurement window carry" in html and "dominate" in html
+    assert "outside the measurement window no span" in html and "dominate" in html
     assert "no variance to share out" in html
     if chromium() is None:
         pytest.skip("rendered without Chromium (apt-get install chromium)")

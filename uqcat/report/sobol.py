@@ -153,6 +153,24 @@ def _leaders(block: Mapping[str, Any], where: str) -> list[str]:
             f"on the largest total, N = {block.get('n_base')} base samples)"]
 
 
+def _outside(block: Mapping[str, Any], window_m: Sequence[float],
+             span_length_m: float) -> list[str]:
+    """How much the spans outside the measurement window can carry, as a clause.
+
+    The largest upper end of their total indices' intervals: a bound the data support,
+    where a share of the first-order sum by span would rest on indices whose intervals are
+    as wide as the indices (a handful of base samples).
+    """
+    up = {_span_number(f): _num(v) + _num(block["total_conf"][f])
+          for f, v in block["total"].items()}
+    outside = [s for s in up if not window_m[0] < (s - 0.5) * span_length_m < window_m[1]]
+    if not outside or not all(math.isfinite(up[s]) for s in outside):
+        return []
+    top = max(outside, key=up.__getitem__)
+    return [f"outside the measurement window no span's total index reaches above "
+            f"{max(up[top], 0.0):.2f} (span {top}, the upper end of its interval)"]
+
+
 def sentence(name: str, by: Mapping[str, Mapping[str, Any]],
              window_m: Sequence[float] | None, span_length_m: float | None) -> str:
     """What dominates the variance of one output, in a sentence or two (plain text)."""
@@ -181,12 +199,7 @@ def sentence(name: str, by: Mapping[str, Mapping[str, Any]],
     if "dropper" in by:
         parts.extend(_leaders(by["dropper"], "by position"))
     if "span" in by and window_m is not None and span_length_m:
-        s1 = {_span_number(f): _num(v) for f, v in by["span"]["first"].items()}
-        if all(math.isfinite(v) for v in s1.values()) and sum(s1.values()) > 0:
-            inside = [s for s in s1 if window_m[0] < (s - 0.5) * span_length_m < window_m[1]]
-            share = sum(s1[s] for s in inside) / sum(s1.values())
-            parts.append(f"the spans of the measurement window carry {share * 100:.0f} % of "
-                         "the first-order sum by span")
+        parts.extend(_outside(by["span"], window_m, span_length_m))
     if not parts:
         return ""
     text = "; ".join(parts)
