@@ -36,7 +36,7 @@ def test_a_position_leads_only_out_of_the_others_intervals():
 
 
 def test_the_spans_outside_the_window_are_bounded_by_their_totals():
-    # nu of the study's span grouping (8 base samples), spans 1-4 and 16-20 outside the
+    # nu of the study's span grouping (8 base samples), spans 1-5 and 16-20 outside the
     # window [275, 825] m of 55 m spans: first-order indices as wide as the indices, totals
     # tight where they are small
     total = [0.00, 0.00, 0.02, 0.02, 0.05, 0.10, 0.14, 0.14, 0.20, 0.09, 0.12, 0.14, 0.06,

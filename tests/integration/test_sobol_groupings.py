@@ -69,9 +69,8 @@ def test_two_groupings_are_summarised(tmp_path, capsys):
     assert len(summary["wall_legs_s"]) == 1
     assert summary["wall_s"] == summary["wall_legs_s"][0]
 
-    # the second grouping cut to one base sample of two: the run is unfinished, though its
-    # first grouping is whole
-    # and one run of the first base sample failed
+    # the second grouping cut to one base sample of two, and one run of that sample failed:
+    # the run is unfinished, though its first grouping is whole
     with sqlite3.connect(out / "ledger-p000-sobol-span.sqlite") as con:
         con.execute("DELETE FROM trials WHERE idx >= 5")  # one base sample, 3 + 2 runs
         con.execute("UPDATE trials SET status = 'failed', outputs = NULL, "
