@@ -10,6 +10,8 @@ from __future__ import annotations
 import json
 import sqlite3
 
+import numpy as np
+import pytest
 from conftest import CATENARY_FILE, PANTOGRAPH_FILE
 
 from uqcat.cli import main
@@ -60,6 +62,14 @@ def test_two_groupings_are_summarised(tmp_path, capsys):
     assert nu["sobol"]["n_base"] == 2
     # the outputs' moments from the A and B rows of both groupings' base samples
     assert nu["n"] == 2 * 2 * 2
+    # the report's histograms draw the same sample: the A and B rows of both groupings
+    from uqcat.study import read_run
+
+    run = read_run(out)
+    sample, onames = run.sample(0)
+    assert run.main_part(0) == "sobol-type"  # the study's first grouping, not "sobol-span"
+    assert sample.shape == (2 * 2 * 2, len(onames))
+    assert np.mean(sample[:, onames.index("nu")]) == pytest.approx(nu["mean"], rel=1e-12)
     assert nu["sobol"]["n_evaluations"] == 2 * (2 + 2) + 2 * (3 + 2)
     # every grouping's runs count towards the point's trials and its plan
     point = summary["points"][0]

@@ -288,18 +288,11 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
     # PDFs (Figs. 11-14) -----------------------------------------------------------------
     body.append("<h2>Probability density functions (Figs. 11-14)</h2>")
     for p in points:
-        key = next(k for k in run.ledgers if k[0] == p["index"] and _main_part(k[1]))
-        data = run.ledgers[key]
-        sample = data.Y
-        if key[1].startswith("sobol-"):
-            step = _sobol_step(p, data, st, key[1])
-            rows_ab = np.zeros(data.n_trials, bool)
-            rows_ab[0::step] = True
-            rows_ab[step - 1::step] = True
-            sample = data.Y[rows_ab]
+        # the summary's sample (a Sobol' point's: the A and B rows of every grouping)
+        sample, onames = run.sample(p["index"])
         body.append(f"<h3>{html.escape(p['label'])}</h3>")
         for n in ([target] if many else names):
-            y = sample[:, list(data.output_names).index(n)]
+            y = sample[:, list(onames).index(n)]
             nom = (p.get("nominal") or {}).get(n)
             fin = y[np.isfinite(y)]
             if fin.size and np.ptp(fin) == 0:  # t_cl = 0 in every trial, say: no histogram
@@ -366,21 +359,6 @@ def build_report(out: str | Path, summary: Mapping[str, Any], run: Any, *,
 def _main_part(part: str) -> bool:
     """The ledger whose trials are the study's sample (not the cheap model's, not M-sets)."""
     return part != "msets" and not part.startswith(("mflo-", "sobollo-"))
-
-
-def _sobol_step(p: Mapping[str, Any], data: Any, st: Mapping[str, Any], part: str) -> int:
-    grouping = part[len("sobol-"):]
-    if "sobol_plan" in data.metadata:  # the plan the design was drawn with
-        k = len(json.loads(data.metadata["sobol_plan"])["factors"])
-    elif grouping == "inputs":
-        k = len(data.input_names)
-    elif grouping == "table":
-        k = len(st["analysis"]["group_table"])
-    else:
-        from uqcat.model.error_space import group_labels
-
-        k = len(dict.fromkeys(group_labels(data.input_names, grouping)))
-    return 2 * k + 2 if st["analysis"]["second_order"] else k + 2
 
 
 def _sizing_html(p: Mapping[str, Any], target: str, summary: Mapping[str, Any], figs: _Figures,

@@ -115,6 +115,45 @@ class RunData:
     metadata: dict[str, Any]
     spectra: dict[int, dict[str, Any]]
 
+    def main_part(self, index: int) -> str | None:
+        """The part of point ``index`` whose trials are the study's sample.
+
+        Not a low-fidelity model's, not the M-sets'; of a Sobol' study, its first grouping
+        (``sobol-type`` though ``sobol-dropper`` comes first by name). None without one.
+        """
+        parts = [p for i, p in self.ledgers if i == index and p != "msets"
+                 and not p.startswith(("mflo-", "sobollo-"))]
+        a = self.study["analysis"]
+        first = f"sobol-{a['groups'][0]}" if a.get("groups") else None
+        if a["method"] == "sobol" and first in parts:
+            return first
+        return parts[0] if parts else None
+
+    def sample(self, index: int) -> tuple[np.ndarray, tuple[str, ...]]:
+        """Point ``index``'s sample of the outputs, ``(n_trials, n_outputs)``, and their names.
+
+        The main part's trials (:meth:`main_part`); of a Sobol' point, the A and B rows of
+        every base sample of every grouping (each grouping draws its own, distributed as the
+        inputs), in the outputs of the first grouping's ledger.
+        """
+        part = self.main_part(index)
+        if part is None:
+            raise KeyError(f"point {index} has no ledger of its sample")
+        data = self.ledgers[(index, part)]
+        names = tuple(data.output_names)
+        if not part.startswith("sobol-"):
+            return data.Y, names
+        blocks = []
+        for (i, p), d in self.ledgers.items():
+            if i != index or not p.startswith("sobol-"):
+                continue
+            step = _sobol_plan(self, d, p).step
+            rows = np.zeros(d.n_trials, bool)
+            rows[0::step] = True
+            rows[step - 1::step] = True
+            blocks.append(d.Y[rows][:, [list(d.output_names).index(n) for n in names]])
+        return np.vstack(blocks), names
+
 
 def read_run(out: str | os.PathLike[str]) -> RunData:
     """Read every ledger of a results folder (no study file needed)."""
@@ -217,10 +256,7 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
         if "nominal" in entry:
             point["nominal"] = {k: entry["nominal"].get(k) for k in names}
             point["nominal_all"] = entry["nominal"]
-        main_part = next(p for p in parts if p != "msets"
-                         and not p.startswith(("mflo-", "sobollo-")))
-        if a["method"] == "sobol" and f"sobol-{a['groups'][0]}" in parts:
-            main_part = f"sobol-{a['groups'][0]}"  # the study's first grouping, not by name
+        main_part = run.main_part(idx)
         data = parts[main_part]
         onames = list(data.output_names)
         for d in parts.values():
@@ -247,21 +283,7 @@ def summarize(out: str | os.PathLike[str]) -> Summary:
         point["failure_examples"] = {k: next(r for r in why if r.split(":", 1)[0] == k)
                                      for k in point["failures"]}
         Y = data.Y
-        if main_part.startswith("sobol-"):
-            # moments from the A and B rows of every base sample of every grouping (each
-            # grouping draws its own, distributed as the inputs)
-            blocks = []
-            for part, d in parts.items():
-                if not part.startswith("sobol-"):
-                    continue
-                step = _sobol_plan(run, d, part).step
-                rows = np.zeros(d.n_trials, bool)
-                rows[0::step] = True
-                rows[step - 1::step] = True
-                blocks.append(d.Y[rows][:, [list(d.output_names).index(n) for n in onames]])
-            sample = np.vstack(blocks)
-        else:
-            sample = Y
+        sample = run.sample(idx)[0]  # a Sobol' point's: the A and B rows of every grouping
         point["outputs"] = {}
         for name in names:
             y = sample[:, onames.index(name)]
